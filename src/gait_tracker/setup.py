@@ -1,0 +1,25 @@
+from setuptools import find_packages, setup
+
+package_name = 'gait_tracker'
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+    ],
+    package_data={package_name: ['data/*.json', 'py.typed']},
+    install_requires=['setuptools'],
+    zip_safe=False,
+    maintainer='gait developers',
+    maintainer_email='gait@example.org',
+    description='Corner features KLT-tracked frame to frame, static points dropped, head/shoulder trajectory (Sappa et al. 2005, 3.2).',
+    license='Apache-2.0',
+    tests_require=['pytest'],
+    entry_points={'console_scripts': [
+        'tracker = gait_tracker.node:main',
+        'segmenter = gait_tracker.segmenter_node:main',
+    ]},
+)
