@@ -26,7 +26,7 @@ $(DEPS_STAMP): requirements.txt tools/fix_ros_wheels.py
 	@test -n "$(PYTHON)" || { echo "python3 (3.11) is required"; exit 1; }
 	@if [ ! -x $(VPY) ]; then $(PYTHON) -m venv $(VENV) || { \
 	  echo "could not create a venv: on Debian, apt-get install python3-venv"; exit 1; }; fi
-	$(VPY) -m pip install --disable-pip-version-check -q -r requirements.txt
+	$(VPY) -m pip install --disable-pip-version-check -q --no-deps -r requirements.txt
 	$(VPY) tools/fix_ros_wheels.py
 	@touch $@
 

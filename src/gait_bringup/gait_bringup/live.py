@@ -1,0 +1,227 @@
+"""Run the live chain: tracker, keyframes and fitter as separate processes over DDS, fed by a bag.
+
+Used by `demo`, the end-to-end tests and the benchmarks. The node processes are started exactly as
+`ros2 run gait_tracker tracker` would start them (the executable from the ament index).
+"""
+
+from __future__ import annotations
+
+import os
+import random
+import signal
+import subprocess
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from gait_bringup.bagio import BagWriter
+from gait_bringup.pipeline import default_params_file
+from gait_bringup.play import Player
+from gait_bringup.record import Recorder
+from gait_bringup.summary import RunSummary
+from gait_common import names
+
+#: (package, executable) of the chain, in start order.
+CHAIN = (('gait_tracker', 'tracker'), ('gait_keyframes', 'keyframes'), ('gait_fitter', 'fitter'))
+
+#: Output topics recorded, with their types.
+OUTPUT_TYPES = {
+    names.TOPIC_TRACKS: 'gait_msgs/msg/Tracks',
+    names.TOPIC_CYCLE: 'gait_msgs/msg/GaitCycle',
+    names.TOPIC_KEY_FRAMES: 'gait_msgs/msg/KeyFrame',
+    names.TOPIC_FOOTPRINTS: 'gait_msgs/msg/Footprint',
+    names.TOPIC_JOINT_STATES: 'sensor_msgs/msg/JointState',
+    names.TOPIC_MODEL_MASK: 'sensor_msgs/msg/Image',
+    names.TOPIC_STATUS: 'gait_msgs/msg/FrameStatus',
+}
+
+
+def find_executable(package: str, executable: str) -> str:
+    """ros2cli's rule: ``<prefix>/lib/<package>/<executable>`` of the package's ament prefix."""
+    from ament_index_python.packages import get_package_prefix
+
+    root = Path(get_package_prefix(package)) / 'lib' / package
+    for path in root.rglob(executable):
+        if os.access(path, os.X_OK) and not any(p.startswith('.') for p in path.relative_to(root).parts):
+            return str(path)
+    msg = f'no executable {executable!r} in package {package!r} (looked in {root})'
+    raise FileNotFoundError(msg)
+
+
+@dataclass
+class LiveResult:
+    summary: RunSummary
+    published: dict[str, int]
+    received: dict[str, int]
+    latencies_s: list[float] = field(default_factory=list)
+    logs: dict[str, str] = field(default_factory=dict)
+    returncodes: dict[str, int] = field(default_factory=dict)
+
+
+class NodeProcesses:
+    """The chain's node processes; stopped with SIGINT (clean rclpy shutdown), then SIGKILL if need be."""
+
+    def __init__(self, env: dict[str, str], params_file: str, log_dir: Path, extra_args=()) -> None:
+        self.procs: dict[str, subprocess.Popen] = {}
+        self.env, self.params_file, self.log_dir, self.extra = env, params_file, log_dir, list(extra_args)
+        log_dir.mkdir(parents=True, exist_ok=True)
+
+    def start(self, package: str, executable: str) -> None:
+        exe = find_executable(package, executable)
+        log = open(self.log_dir / f'{executable}.log', 'w')  # noqa: SIM115 - closed in stop()
+        cmd = [exe, '--ros-args', '--params-file', self.params_file, '-p', 'input_qos:=reliable', *self.extra]
+        self.procs[executable] = subprocess.Popen(cmd, env=self.env, stdout=log, stderr=subprocess.STDOUT,
+                                                  stdin=subprocess.DEVNULL)
+        self.procs[executable]._gait_log = log  # type: ignore[attr-defined]
+
+    def kill(self, executable: str) -> None:
+        p = self.procs[executable]
+        p.kill()
+        p.wait()
+
+    def stop(self) -> dict[str, int]:
+        for p in self.procs.values():
+            if p.poll() is None:
+                p.send_signal(signal.SIGINT)
+        codes = {}
+        for name, p in self.procs.items():
+            try:
+                codes[name] = p.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                codes[name] = p.wait()
+            p._gait_log.close()  # type: ignore[attr-defined]
+        return codes
+
+
+def run_live(bag, out_bag, *, params_file=None, rate: float = 1.0, domain_id: int | None = None,
+             overwrite: bool = True, settle_s: float = 6.0, discovery_timeout_s: float = 30.0,
+             extra_node_args=(), during=None) -> LiveResult:
+    """Play ``bag`` through the three node processes and record their outputs to ``out_bag``.
+
+    Returns when every played image has its FrameStatus, or ``settle_s`` after the last message if some
+    never come. ``during(procs, player_progress)`` is called from the player thread after each image,
+    for fault-injection tests.
+    """
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.serialization import deserialize_message
+    from sensor_msgs.msg import Image, JointState
+
+    from gait_msgs.msg import FrameStatus
+
+    domain_id = domain_id if domain_id is not None else random.randint(100, 200)
+    env = dict(os.environ)
+    env['ROS_DOMAIN_ID'] = str(domain_id)
+    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    env['PYTHONUNBUFFERED'] = '1'
+    out_bag = Path(out_bag)
+    params_file = str(params_file or default_params_file())
+    log_dir = out_bag.parent / (out_bag.name + '.logs')
+    procs = NodeProcesses(env, params_file, log_dir, extra_node_args)
+    for pkg, exe in CHAIN:
+        procs.start(pkg, exe)
+
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = env['ROS_AUTOMATIC_DISCOVERY_RANGE']
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=domain_id)
+    summary = RunSummary()
+    published_stamps: dict[int, float] = {}
+    latencies: list[float] = []
+    lock = threading.Lock()
+    try:
+        rec_node = rclpy.create_node('gait_live_recorder', context=context)
+        play_node = rclpy.create_node('gait_live_player', context=context)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(rec_node)
+        player = Player(play_node, qos='reliable')
+        player.prepare(bag)
+        image_topic = '/' + names.TOPIC_IMAGE
+        statuses: list[int] = []
+
+        def on_message(topic, msgtype, raw):
+            if topic == '/' + names.TOPIC_STATUS:
+                st = deserialize_message(raw, FrameStatus)
+                stamp = int(st.header.stamp.sec) * 1_000_000_000 + int(st.header.stamp.nanosec)
+                with lock:
+                    statuses.append(stamp)
+                    summary.add(topic, st)
+            elif topic == '/' + names.TOPIC_JOINT_STATES:
+                js = deserialize_message(raw, JointState)
+                stamp = int(js.header.stamp.sec) * 1_000_000_000 + int(js.header.stamp.nanosec)
+                with lock:
+                    summary.joint_states += 1
+                    sent = published_stamps.get(stamp)
+                    if sent is not None:
+                        latencies.append(time.monotonic() - sent)
+            elif topic in ('/' + names.TOPIC_KEY_FRAMES, '/' + names.TOPIC_FOOTPRINTS):
+                with lock:
+                    summary.add(topic, None)
+
+        with BagWriter(out_bag, overwrite=overwrite) as writer:
+            rec = Recorder(rec_node, writer, list(OUTPUT_TYPES), types=OUTPUT_TYPES, on_message=on_message)
+            # Discovery: every node subscribed to what the player publishes, every output has a publisher.
+            deadline = time.monotonic() + discovery_timeout_s
+            need = {image_topic: 1, '/' + names.TOPIC_MASK: 3}
+            while time.monotonic() < deadline:
+                executor.spin_once(timeout_sec=0.05)
+                subs_ok = all(player.publishers[t].get_subscription_count() >= n
+                              for t, n in need.items() if t in player.publishers)
+                pubs_ok = all(s.get_publisher_count() >= 1 for t, s in rec.subs.items()
+                              if t != '/' + names.TOPIC_MODEL_MASK)
+                if subs_ok and pubs_ok:
+                    break
+            else:
+                dead = {n: p.poll() for n, p in procs.procs.items() if p.poll() is not None}
+                msg = f'the node chain did not come up within {discovery_timeout_s} s (exited: {dead})'
+                raise RuntimeError(msg)
+
+            progress = {'images': 0, 'done': False}
+
+            def on_publish(topic, raw):
+                if topic != image_topic:
+                    return
+                msg = deserialize_message(raw, Image)
+                stamp = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+                with lock:
+                    published_stamps[stamp] = time.monotonic()
+                progress['images'] += 1
+                if during is not None:
+                    during(procs, progress['images'])
+
+            player.on_publish = on_publish
+
+            def play():
+                try:
+                    player.play(bag, rate=rate)
+                finally:
+                    progress['done'] = True
+
+            t_start = time.perf_counter()
+            thread = threading.Thread(target=play, daemon=True)
+            thread.start()
+            last_count, last_change = 0, time.monotonic()
+            while True:
+                executor.spin_once(timeout_sec=0.05)
+                with lock:
+                    n_status = len(statuses)
+                if n_status != last_count:
+                    last_count, last_change = n_status, time.monotonic()
+                if progress['done']:
+                    n_images = player.published.get(image_topic, 0)
+                    if n_status >= n_images:
+                        break
+                    if time.monotonic() - last_change > settle_s:
+                        break
+            wall = time.perf_counter() - t_start
+            thread.join(timeout=5)
+        summary.frames_in = player.published.get(image_topic, 0)
+        summary.wall_s = wall
+        received = dict(rec.counts)
+        published = dict(player.published)
+    finally:
+        codes = procs.stop()
+        rclpy.try_shutdown(context=context)
+    logs = {name: (log_dir / f'{name}.log').read_text(errors='replace') for name in procs.procs}
+    return LiveResult(summary, published, received, latencies, logs, codes)

@@ -1,0 +1,150 @@
+"""`ros2 run gait_bringup play BAG`: publish a bag's messages with their original stamps and timing."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+from gait_bringup.bagio import BagError, ReadReport, read_raw, ros_message_class
+from gait_common.errors import ConfigError
+
+
+def _qos(kind: str):
+    from rclpy.qos import qos_profile_sensor_data
+
+    from gait_common.node_util import QOS_INPUT_RELIABLE
+
+    return QOS_INPUT_RELIABLE if kind == 'reliable' else qos_profile_sensor_data
+
+
+class Player:
+    """Publishes raw CDR from a bag on a node; pacing by the bag's log times divided by ``rate``.
+
+    ``rate`` 0 publishes as fast as the subscribers take it (still in order).
+    """
+
+    def __init__(self, node, *, qos: str = 'reliable', publish_clock: bool = False) -> None:
+        self.node = node
+        self.qos = _qos(qos)
+        self.publishers: dict[str, object] = {}
+        self.clock_pub = None
+        if publish_clock:
+            from rclpy.qos import QoSProfile
+            from rosgraph_msgs.msg import Clock
+
+            self.clock_pub = node.create_publisher(Clock, '/clock', QoSProfile(depth=10))
+            self._clock_cls = Clock
+        self.published: dict[str, int] = {}
+        self.report = ReadReport()
+        #: Called as ``on_publish(topic, raw)`` right after each message is published.
+        self.on_publish = None
+
+    def publisher(self, topic: str, msgtype: str):
+        pub = self.publishers.get(topic)
+        if pub is None:
+            pub = self.node.create_publisher(ros_message_class(msgtype), topic, self.qos)
+            self.publishers[topic] = pub
+        return pub
+
+    def prepare(self, path, topics=None) -> None:
+        """Create the publishers up front (so subscribers can match before the first message)."""
+        from gait_bringup.bagio import list_topics
+
+        for topic, msgtype in list_topics(path).items():
+            if topics is None or topic in topics or topic.lstrip('/') in topics:
+                try:
+                    self.publisher(topic, msgtype)
+                except BagError as err:
+                    self.report.errors.append(str(err))
+
+    def play(self, path, *, rate: float = 1.0, topics=None, should_stop=lambda: False) -> dict[str, int]:
+        start_wall = None
+        start_bag = None
+        for topic, msgtype, t_ns, raw in read_raw(path, topics=topics, report=self.report):
+            if should_stop():
+                break
+            try:
+                pub = self.publisher(topic, msgtype)
+            except BagError as err:
+                if str(err) not in self.report.errors:
+                    self.report.errors.append(str(err))
+                continue
+            if start_wall is None:
+                start_wall, start_bag = time.monotonic(), t_ns
+            if rate > 0:
+                due = start_wall + (t_ns - start_bag) * 1e-9 / rate
+                delay = due - time.monotonic()
+                if delay > 0:
+                    time.sleep(delay)
+            if self.clock_pub is not None:
+                c = self._clock_cls()
+                c.clock.sec, c.clock.nanosec = divmod(t_ns, 1_000_000_000)
+                self.clock_pub.publish(c)
+            pub.publish(raw)
+            self.published[topic] = self.published.get(topic, 0) + 1
+            if self.on_publish is not None:
+                self.on_publish(topic, raw)
+        return self.published
+
+
+def wait_for_subscribers(node, publisher, count: int, timeout_s: float) -> bool:
+    import rclpy
+
+    deadline = time.monotonic() + timeout_s
+    while publisher.get_subscription_count() < count:
+        if time.monotonic() > deadline:
+            return False
+        rclpy.spin_once(node, timeout_sec=0.05)
+    return True
+
+
+def main(argv=None) -> int:
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+
+    ap = argparse.ArgumentParser(prog='play', description=__doc__)
+    ap.add_argument('bag', help='a rosbag2 directory (MCAP) or a bare .mcap file')
+    ap.add_argument('-r', '--rate', type=float, default=1.0, help='rate factor (2 = twice as fast; 0 = unpaced)')
+    ap.add_argument('--clock', action='store_true', help='also publish /clock from the bag times')
+    ap.add_argument('--topics', nargs='*', help='only these topics')
+    ap.add_argument('--qos', choices=('reliable', 'sensor_data'), default='reliable')
+    ap.add_argument('--loop', action='store_true', help='play again and again until interrupted')
+    ap.add_argument('--wait-subscribers', type=int, default=0, metavar='N',
+                    help='wait until N subscribers match the first topic before playing')
+    ap.add_argument('--wait-timeout', type=float, default=10.0)
+    args, ros_args = ap.parse_known_args(argv)
+    if args.rate < 0:
+        print(f'play: error: --rate must be >= 0, got {args.rate}', file=sys.stderr)
+        return 2
+    rclpy.init(args=ros_args or None)
+    node = rclpy.create_node('gait_player')
+    code = 0
+    try:
+        player = Player(node, qos=args.qos, publish_clock=args.clock)
+        player.prepare(args.bag, args.topics)
+        if args.wait_subscribers and player.publishers:
+            first = next(iter(player.publishers.values()))
+            if not wait_for_subscribers(node, first, args.wait_subscribers, args.wait_timeout):
+                print(f'play: warning: fewer than {args.wait_subscribers} subscribers after '
+                      f'{args.wait_timeout} s; playing anyway', file=sys.stderr)
+        while True:
+            counts = player.play(args.bag, rate=args.rate, topics=args.topics)
+            if not args.loop:
+                break
+        for topic, n in sorted(counts.items()):
+            print(f'{topic}: {n} messages')
+        print(f'input: {player.report.summary()}')
+    except (BagError, ConfigError) as err:
+        print(f'play: error: {err}', file=sys.stderr)
+        code = 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,132 @@
+"""`ros2 run gait_bringup process IN_BAG -o OUT_BAG`: the whole chain offline, deterministic, no DDS."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from gait_bringup.bagio import BagError, BagWriter, ReadReport, read_raw, ros_message_class
+from gait_bringup.pipeline import Pipeline, load_params
+from gait_bringup.summary import RunSummary
+from gait_common import names
+from gait_common.errors import ConfigError
+
+
+class Progress:
+    """A one-line progress bar on stderr (only when it is a terminal, or when forced)."""
+
+    def __init__(self, total: int | None, *, enabled: bool) -> None:
+        self.total, self.enabled, self.n, self._last = total, enabled, 0, 0.0
+
+    def update(self, n: int = 1) -> None:
+        self.n += n
+        now = time.monotonic()
+        if self.enabled and now - self._last > 0.2:
+            self._last = now
+            self._draw()
+
+    def _draw(self) -> None:
+        if self.total:
+            frac = min(1.0, self.n / self.total)
+            bar = '#' * int(30 * frac)
+            sys.stderr.write(f'\rprocess [{bar:<30}] {self.n}/{self.total} frames')
+        else:
+            sys.stderr.write(f'\rprocess {self.n} frames')
+        sys.stderr.flush()
+
+    def close(self) -> None:
+        if self.enabled:
+            self._draw()
+            sys.stderr.write('\n')
+
+
+def count_frames(path, topic: str) -> int:
+    return sum(1 for t, *_ in read_raw(path, topics=[topic]))
+
+
+def process_bag(in_bag, out_bag, *, params=None, image_topic=names.TOPIC_IMAGE, mask_topic=names.TOPIC_MASK,
+                info_topic=names.TOPIC_CAMERA_INFO, overwrite=False, progress=False) -> tuple[RunSummary, ReadReport]:
+    """Run the pipeline over ``in_bag`` and write every output topic to ``out_bag`` (MCAP rosbag2)."""
+    from rclpy.serialization import deserialize_message
+
+    pipeline = Pipeline(params if params is not None else load_params())
+    summary = RunSummary()
+    report = ReadReport()
+    topics = {'/' + image_topic.lstrip('/'): 'image', '/' + mask_topic.lstrip('/'): 'mask',
+              '/' + info_topic.lstrip('/'): 'info'}
+    bar = Progress(count_frames(in_bag, image_topic) if progress else None, enabled=progress)
+    decode_errors = 0
+    t0 = time.perf_counter()
+    with BagWriter(out_bag, overwrite=overwrite) as writer:
+        def emit(outputs):
+            for topic, msg in outputs:
+                stamp = msg.header.stamp
+                writer.write_ros(topic, msg, int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec))
+                summary.add(topic, msg)
+
+        for topic, msgtype, _t, raw in read_raw(in_bag, topics=list(topics), report=report):
+            kind = topics['/' + topic.lstrip('/')]
+            try:
+                msg = deserialize_message(raw, ros_message_class(msgtype))
+            except Exception as err:  # noqa: BLE001 - a bad record is reported, not fatal
+                decode_errors += 1
+                report.errors.append(f'{topic}: could not decode a {msgtype} message ({type(err).__name__})')
+                continue
+            if kind == 'image':
+                if msgtype != 'sensor_msgs/msg/Image':
+                    report.errors.append(f'{topic}: expected sensor_msgs/msg/Image, found {msgtype}; skipped')
+                    continue
+                summary.frames_in += 1
+                bar.update()
+                emit(pipeline.on_image(msg))
+            elif kind == 'mask':
+                if msgtype == 'sensor_msgs/msg/Image':
+                    emit(pipeline.on_mask(msg))
+            elif msgtype == 'sensor_msgs/msg/CameraInfo':
+                emit(pipeline.on_camera_info(msg))
+        emit(pipeline.finish())
+    bar.close()
+    summary.wall_s = time.perf_counter() - t0
+    summary.stage_cpu_s = pipeline.times
+    return summary, report
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog='process', description=__doc__)
+    ap.add_argument('in_bag', help='input: a rosbag2 directory (MCAP) or a bare .mcap file')
+    ap.add_argument('-o', '--output', required=True, help='output rosbag2 directory (MCAP)')
+    ap.add_argument('--params', help='ROS 2 parameters YAML (default: gait_bringup config/gait.yaml)')
+    ap.add_argument('--overwrite', action='store_true', help='replace the output if it exists')
+    ap.add_argument('--image-topic', default=names.TOPIC_IMAGE)
+    ap.add_argument('--mask-topic', default=names.TOPIC_MASK)
+    ap.add_argument('--camera-info-topic', default=names.TOPIC_CAMERA_INFO)
+    ap.add_argument('--no-progress', action='store_true', help='no progress bar')
+    args = ap.parse_args(argv)
+    try:
+        summary, report = process_bag(
+            args.in_bag, args.output, params=load_params(args.params), image_topic=args.image_topic,
+            mask_topic=args.mask_topic, info_topic=args.camera_info_topic, overwrite=args.overwrite,
+            progress=not args.no_progress and sys.stderr.isatty())
+    except (BagError, ConfigError) as err:
+        print(f'process: error: {err}', file=sys.stderr)
+        return 2
+    for line in summary.lines():
+        print(line)
+    t = summary.stage_cpu_s
+    n = max(summary.frames_in, 1)
+    print(f'CPU per frame:    tracker {1000 * t.tracker / n:.2f} ms, keyframes {1000 * t.keyframes / n:.2f} ms, '
+          f'fitter {1000 * t.fitter / n:.2f} ms')
+    print(f'input:            {report.summary()}')
+    for k, v in report.skipped_unknown_type.items():
+        print(f'skipped:          {v} messages on {k} (not CDR or no schema)')
+    print(f'output:           {Path(args.output)}')
+    if summary.frames_in == 0:
+        print('process: error: the input has no images on ' + args.image_topic, file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

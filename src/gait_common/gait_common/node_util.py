@@ -1,0 +1,164 @@
+"""rclpy glue shared by the gait nodes: config parameters, QoS profiles, diagnostics, main()."""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+import time
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.executors import ExternalShutdownException
+from rclpy.qos import (
+    DurabilityPolicy,
+    HistoryPolicy,
+    QoSProfile,
+    ReliabilityPolicy,
+    qos_profile_sensor_data,
+)
+
+from gait_common.config import coerce, field_types
+from gait_common.errors import ConfigError
+
+#: Derived per-frame and event streams: reliable, so nothing between the nodes is lost silently.
+QOS_STREAM = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
+                        durability=DurabilityPolicy.VOLATILE)
+#: Static things (URDF): latched for late joiners.
+QOS_LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+#: Inputs with ``input_qos:=reliable``: the player's and recorder's profile.
+QOS_INPUT_RELIABLE = QoSProfile(depth=30, reliability=ReliabilityPolicy.RELIABLE,
+                                history=HistoryPolicy.KEEP_LAST, durability=DurabilityPolicy.VOLATILE)
+
+
+class ConfigParameters:
+    """Declares one ROS parameter per field of a frozen config dataclass and keeps the config valid.
+
+    Values are validated by the dataclass's ``__post_init__``: an invalid value is refused at start-up
+    (ConfigError, naming it) and on set (the set is rejected with the same message). A valid set calls
+    ``on_change(new_config)``.
+    """
+
+    def __init__(self, node, cls, *, prefix: str = '', on_change=None, skip: tuple[str, ...] = ()) -> None:
+        self.node, self.cls, self.prefix, self.on_change = node, cls, prefix, on_change
+        self.fields = [f for f in dataclasses.fields(cls) if f.init and f.name not in skip]
+        doc = (cls.__doc__ or '').strip().splitlines()[0] if cls.__doc__ else cls.__name__
+        self.types = field_types(cls)
+        values = {}
+        for f in self.fields:
+            default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
+            if isinstance(default, tuple):
+                default = list(default)
+            desc = ParameterDescriptor(description=f'{f.name}: see {cls.__module__}.{cls.__name__} ({doc})')
+            p = node.declare_parameter(prefix + f.name, default, desc)
+            values[f.name] = coerce(p.value, self.types[f.name])
+        try:
+            self.config = cls(**values)
+        except TypeError as err:
+            raise ConfigError(f'{cls.__name__}: {err}') from None
+        node.add_on_set_parameters_callback(self._on_set)
+
+    def _on_set(self, params) -> SetParametersResult:
+        changes = {}
+        names = {self.prefix + f.name: f for f in self.fields}
+        for p in params:
+            f = names.get(p.name)
+            if f is not None:
+                changes[f.name] = coerce(p.value, self.types[f.name])
+        if not changes:
+            return SetParametersResult(successful=True)
+        try:
+            new = dataclasses.replace(self.config, **changes)
+        except (ConfigError, TypeError, ValueError) as err:
+            return SetParametersResult(successful=False, reason=str(err))
+        self.config = new
+        if self.on_change is not None:
+            self.on_change(new)
+        return SetParametersResult(successful=True)
+
+
+def declare_specs(node, specs) -> dict:
+    """Declare node-level parameters (gait_common.params); each is checked at start-up and on set."""
+    values = {}
+    by_name = {}
+    for spec in specs:
+        v = node.declare_parameter(spec.name, spec.default, ParameterDescriptor(description=spec.description)).value
+        spec.check(v)
+        values[spec.name] = v
+        by_name[spec.name] = spec
+
+    def on_set(params):
+        for p in params:
+            spec = by_name.get(p.name)
+            if spec is not None:
+                try:
+                    spec.check(p.value)
+                except ConfigError as err:
+                    return SetParametersResult(successful=False, reason=str(err))
+        return SetParametersResult(successful=True)
+
+    node.add_on_set_parameters_callback(on_set)
+    return values
+
+
+def input_qos(kind: str) -> QoSProfile:
+    """Camera input QoS: ``sensor_data`` (best effort, matches any publisher) or ``reliable``."""
+    if kind == 'sensor_data':
+        return qos_profile_sensor_data
+    if kind == 'reliable':
+        return QOS_INPUT_RELIABLE
+    msg = f"input_qos must be 'sensor_data' or 'reliable', got {kind!r}"
+    raise ConfigError(msg)
+
+
+class Diagnostics:
+    """Publishes one DiagnosticStatus on /diagnostics at a fixed rate from a callable of key values."""
+
+    def __init__(self, node, name: str, values, *, period_s: float = 1.0) -> None:
+        self.node, self.name, self.values = node, name, values
+        self.pub = node.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.level = DiagnosticStatus.OK
+        self.message = 'ok'
+        self.proc_time_s = 0.0
+        self.proc_count = 0
+        node.create_timer(period_s, self.publish)
+
+    def timed(self, started: float) -> None:
+        self.proc_time_s += time.perf_counter() - started
+        self.proc_count += 1
+
+    def warn(self, message: str) -> None:
+        self.level, self.message = DiagnosticStatus.WARN, message
+
+    def publish(self) -> None:
+        arr = DiagnosticArray()
+        arr.header.stamp = self.node.get_clock().now().to_msg()
+        st = DiagnosticStatus(level=self.level, name=self.name, message=self.message,
+                              hardware_id=self.node.get_fully_qualified_name())
+        kv = dict(self.values())
+        if self.proc_count:
+            kv['mean_processing_ms'] = f'{1000 * self.proc_time_s / self.proc_count:.2f}'
+        st.values = [KeyValue(key=str(k), value=str(v)) for k, v in kv.items()]
+        arr.status = [st]
+        self.pub.publish(arr)
+
+
+def run_node(node_factory, args=None) -> int:
+    """The Jazzy main(): init, spin, clean shutdown; a bad parameter exits 2 with its message."""
+    rclpy.init(args=args)
+    node = None
+    code = 0
+    try:
+        node = node_factory()
+        rclpy.spin(node)
+    except ConfigError as err:
+        print(f'error: {err}', file=sys.stderr)
+        code = 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code

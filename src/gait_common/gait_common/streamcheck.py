@@ -1,0 +1,52 @@
+"""Per-stream stamp checks: duplicates, out-of-order frames and backward clock jumps."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from gait_common.errors import ConfigError
+
+OK = 'ok'
+DUPLICATE = 'duplicate_stamp'
+OUT_OF_ORDER = 'out_of_order'
+CLOCK_JUMP = 'clock_jump'
+
+
+@dataclass(frozen=True)
+class StampCheckConfig:
+    """A stamp older than the previous one by more than ``clock_jump_ns`` is a clock jump (a bag replayed
+    again, a simulated clock reset): the stream restarts. A smaller step back is an out-of-order frame and
+    is skipped."""
+
+    clock_jump_ns: int = 1_000_000_000
+
+    def __post_init__(self) -> None:
+        if self.clock_jump_ns <= 0:
+            msg = f'clock_jump_ns must be > 0, got {self.clock_jump_ns}'
+            raise ConfigError(msg)
+
+
+class StampCheck:
+    """Classifies each new stamp of a stream against the last accepted one."""
+
+    def __init__(self, config: StampCheckConfig | None = None) -> None:
+        self.config = config or StampCheckConfig()
+        self.last_ns: int | None = None
+        self.resets = 0
+
+    def check(self, stamp_ns: int) -> str:
+        """Return OK, DUPLICATE, OUT_OF_ORDER or CLOCK_JUMP. OK and CLOCK_JUMP accept the stamp."""
+        last = self.last_ns
+        if last is None or stamp_ns > last:
+            self.last_ns = stamp_ns
+            return OK
+        if stamp_ns == last:
+            return DUPLICATE
+        if last - stamp_ns > self.config.clock_jump_ns:
+            self.last_ns = stamp_ns
+            self.resets += 1
+            return CLOCK_JUMP
+        return OUT_OF_ORDER
+
+    def reset(self) -> None:
+        self.last_ns = None

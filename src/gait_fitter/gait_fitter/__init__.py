@@ -1,0 +1,1 @@
+"""Superquadric body, 12-DOF walking kinematics, normative motion curves, silhouette rendering and fitting."""

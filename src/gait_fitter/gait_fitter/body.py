@@ -1,0 +1,377 @@
+"""Human body of 16 tapered superquadrics with segment lengths from anthropometric height ratios.
+
+Superquadric (Sappa et al. 2005, eq. 1), for -pi/2 <= theta <= pi/2 and -pi <= phi <= pi::
+
+    x1 = a1 * C(theta, e1) * C(phi, e2)
+    x2 = a2 * C(theta, e1) * S(phi, e2)
+    x3 = a3 * S(theta, e1)
+
+with the signed powers ``C(w, e) = sign(cos w) |cos w|^e`` and ``S(w, e) = sign(sin w) |sin w|^e``.
+``e2`` is the squareness in the x1-x2 plane (the plane holding the long axis), ``e1`` the squareness of
+the cross-sections perpendicular to the long axis (the x1-x3 plane).
+
+Tapering along the part's own y axis (eq. 2; the form used here)::
+
+    X = (t1 * x2 / a2 + 1) * x1
+    Y = x2
+    Z = (t3 * x2 / a2 + 1) * x3,        -1 <= t1, t3 <= 1
+
+so the end at ``Y = +a2`` is ``(1 + t)`` times as wide as the middle and the end at ``Y = -a2`` is
+``(1 - t)`` times as wide.
+
+Part frame: origin at the superquadric centre; +y along the long axis, pointing to the proximal joint
+(up for a standing body; for the feet, forward toward the toes); +x the sagittal depth direction
+(forward; up for the feet); +z completes a right-handed frame (the walker's right for the limbs and
+torso; the walker's left for the feet). Hence ``a1`` = half depth, ``a2`` = half length,
+``a3`` = half lateral width, and a positive taper makes the proximal end (the toe end for the feet)
+wider.
+
+The 16 parts (label id = index + 1 in :data:`PART_NAMES`): head, neck, thorax (upper torso), pelvis
+(lower torso / abdomen), left/right upper arm, forearm, hand, thigh, shank, foot. Head, neck, thorax
+and pelvis are rigid with the torso root (the paper's rigid head-torso approximation); hands are rigid
+with the forearms (no wrist DOF); the feet are kept level with the floor (an implicit ankle; see
+:mod:`gait_fitter.kinematics`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+#: The 16 body parts; the label id of a part in :meth:`SilhouetteRenderer.render_labels` is index + 1.
+PART_NAMES = (
+    'head', 'neck', 'thorax', 'pelvis',
+    'l_upper_arm', 'r_upper_arm', 'l_forearm', 'r_forearm', 'l_hand', 'r_hand',
+    'l_thigh', 'r_thigh', 'l_shank', 'r_shank', 'l_foot', 'r_foot',
+)
+#: Label id (1..16) of each part.
+PART_ID = {name: i + 1 for i, name in enumerate(PART_NAMES)}
+
+#: Rigid segments of the kinematic tree (see :mod:`gait_fitter.kinematics`).
+SEGMENT_NAMES = (
+    'torso', 'l_thigh', 'r_thigh', 'l_shank', 'r_shank', 'l_foot', 'r_foot',
+    'l_upper_arm', 'r_upper_arm', 'l_forearm', 'r_forearm',
+)
+
+
+def _spow(x: np.ndarray, e: float) -> np.ndarray:
+    return np.sign(x) * np.abs(x) ** e
+
+
+def _beta(a: float, b: float) -> float:
+    return math.exp(math.lgamma(a) + math.lgamma(b) - math.lgamma(a + b))
+
+
+@dataclass(frozen=True)
+class Superquadric:
+    """A superquadric tapered along its own y axis (see the module docstring for the exact form).
+
+    Parameters
+    ----------
+    a1, a2, a3 : float
+        Half sizes along the part's x (depth), y (long axis) and z (lateral) axes (m), > 0.
+    e1, e2 : float
+        Squareness: ``e1`` of the cross-sections perpendicular to y, ``e2`` in the x-y plane.
+        In (0, 2]; values <= 1 keep the shape convex (0.1 ~ box, 1 = ellipsoid).
+    t1, t3 : float
+        Linear tapering of the x and z extents along y, in [-1, 1].
+    """
+
+    a1: float
+    a2: float
+    a3: float
+    e1: float = 1.0
+    e2: float = 1.0
+    t1: float = 0.0
+    t3: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ('a1', 'a2', 'a3'):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                msg = f'superquadric {name} must be finite and > 0, got {v}'
+                raise ValueError(msg)
+        for name in ('e1', 'e2'):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and 0 < v <= 2):
+                msg = f'superquadric {name} must be in (0, 2], got {v}'
+                raise ValueError(msg)
+        for name in ('t1', 't3'):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and -1 <= v <= 1):
+                msg = f'superquadric taper {name} must be in [-1, 1], got {v}'
+                raise ValueError(msg)
+
+    def surface_points(self, n_theta: int = 9, n_phi: int = 16) -> np.ndarray:
+        """Points on the surface, in the part frame.
+
+        Parameters
+        ----------
+        n_theta : int
+            Samples of the latitude ``theta`` over [-pi/2, pi/2], poles included (>= 2).
+        n_phi : int
+            Samples of the longitude ``phi`` over [-pi, pi) (>= 3).
+
+        Returns
+        -------
+        points : (n_theta * n_phi, 3) float array
+            Surface points (m), part frame.
+        """
+        if n_theta < 2 or n_phi < 3:
+            msg = f'need n_theta >= 2 and n_phi >= 3, got n_theta={n_theta}, n_phi={n_phi}'
+            raise ValueError(msg)
+        theta = np.linspace(-math.pi / 2, math.pi / 2, n_theta)
+        phi = np.linspace(-math.pi, math.pi, n_phi, endpoint=False)
+        th, ph = np.meshgrid(theta, phi, indexing='ij')
+        return self.surface_at(th, ph).reshape(-1, 3)
+
+    def surface_at(self, theta: np.ndarray, phi: np.ndarray) -> np.ndarray:
+        """Surface points ``(..., 3)`` (part frame, m) at broadcastable parameter arrays (rad)."""
+        th, ph = np.broadcast_arrays(np.asarray(theta, dtype=float), np.asarray(phi, dtype=float))
+        ct, st = _spow(np.cos(th), self.e1), _spow(np.sin(th), self.e1)
+        cp, sp = _spow(np.cos(ph), self.e2), _spow(np.sin(ph), self.e2)
+        x1 = self.a1 * ct * cp
+        x2 = self.a2 * ct * sp
+        x3 = self.a3 * st
+        return np.stack(self.taper(x1, x2, x3), axis=-1)
+
+    def taper(self, x1: np.ndarray, x2: np.ndarray, x3: np.ndarray) -> tuple[np.ndarray, ...]:
+        """Apply eq. 2 to untapered coordinates; returns ``(X, Y, Z)``."""
+        return ((self.t1 * x2 / self.a2 + 1.0) * x1, x2, (self.t3 * x2 / self.a2 + 1.0) * x3)
+
+    def inside_outside(self, points: np.ndarray) -> np.ndarray:
+        """The inside-outside function ``F`` at part-frame points ``(..., 3)``: < 1 inside, 1 on, > 1 out."""
+        p = np.asarray(points, dtype=float)
+        if p.shape[-1] != 3:
+            msg = f'points must have shape (..., 3), got {p.shape}'
+            raise ValueError(msg)
+        y = p[..., 1]
+        with np.errstate(divide='ignore', invalid='ignore'):
+            x1 = p[..., 0] / (self.t1 * y / self.a2 + 1.0)
+            x3 = p[..., 2] / (self.t3 * y / self.a2 + 1.0)
+        f12 = np.abs(x1 / self.a1) ** (2 / self.e2) + np.abs(y / self.a2) ** (2 / self.e2)
+        f = f12 ** (self.e2 / self.e1) + np.abs(x3 / self.a3) ** (2 / self.e1)
+        return np.where(np.isfinite(f), f, np.inf)
+
+    def volume(self) -> float:
+        """Enclosed volume (m^3), analytic.
+
+        Untapered: ``V0 = 2 a1 a2 a3 e1 e2 B(e1/2 + 1, e1) B(e2/2, e2/2)`` (Jaklic et al. 2000). Tapering
+        scales each slice at height y by ``(1 + t1 y/a2)(1 + t3 y/a2)``; the odd terms vanish, leaving
+        ``V = V0 + t1 t3 / a2^2 * Iyy`` with ``Iyy = int y^2 dV = a1 a2^3 a3 e1 e2 / 2 * B(3e2/2, e2/2) *
+        B(e1/2, 2e1 + 1)``.
+        """
+        a1, a2, a3, e1, e2 = self.a1, self.a2, self.a3, self.e1, self.e2
+        v0 = 2 * a1 * a2 * a3 * e1 * e2 * _beta(e1 / 2 + 1, e1) * _beta(e2 / 2, e2 / 2)
+        iyy = 0.5 * a1 * a2 ** 3 * a3 * e1 * e2 * _beta(1.5 * e2, e2 / 2) * _beta(e1 / 2, 2 * e1 + 1)
+        return v0 + self.t1 * self.t3 / a2 ** 2 * iyy
+
+    def section_area(self) -> float:
+        """Area of the untapered mid-section z = 0 (the x-y superellipse), ``a1 a2 e2 B(e2/2, e2/2)`` (m^2).
+
+        This is the area seen along the part's z axis under orthographic projection when untapered.
+        """
+        return self.a1 * self.a2 * self.e2 * _beta(self.e2 / 2, self.e2 / 2)
+
+    def scaled_width(self, factor: float) -> Superquadric:
+        """The same part with its depth and lateral half sizes (``a1``, ``a3``) scaled by ``factor``."""
+        return replace(self, a1=self.a1 * factor, a3=self.a3 * factor)
+
+
+@dataclass(frozen=True)
+class Part:
+    """One body part: a superquadric mounted on a kinematic segment.
+
+    ``centre`` is the superquadric centre in the segment frame (m). Segment frames have x forward,
+    y to the walker's left, z up when all joint angles are 0; limbs hang along -z from their proximal
+    joint at the segment origin. ``axis`` says how the part frame sits in the segment frame: ``'up'``
+    (part y = segment +z, part x = segment +x, part z = segment -y) or ``'forward'`` (feet: part y =
+    segment +x, part x = segment +z, part z = segment +y).
+    """
+
+    name: str
+    segment: str
+    shape: Superquadric
+    centre: tuple[float, float, float]
+    axis: str = 'up'
+
+    def mount(self) -> np.ndarray:
+        """Part frame -> segment frame, ``(4, 4)``."""
+        T = np.eye(4)
+        if self.axis == 'up':
+            T[:3, :3] = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
+        elif self.axis == 'forward':
+            T[:3, :3] = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]])
+        else:
+            msg = f"part axis must be 'up' or 'forward', got {self.axis!r}"
+            raise ValueError(msg)
+        T[:3, 3] = self.centre
+        return T
+
+
+# Segment lengths as fractions of standing height H, from Winter, "Biomechanics and Motor Control of
+# Human Movement" (4th ed., Fig. 4.1, after Drillis & Contini 1966): vertex-chin 0.130, chin height
+# 0.870, shoulder (acromion) height 0.818, hip (greater trochanter) height 0.530, knee 0.285, ankle
+# 0.039; upper arm 0.186, forearm 0.146, hand 0.108; shoulder width 0.259, hip width 0.191; foot
+# length 0.152, foot width 0.055.
+_WINTER = {
+    'head': 0.130, 'neck': 0.870 - 0.818, 'torso': 0.818 - 0.530,
+    'thigh': 0.530 - 0.285, 'shank': 0.285 - 0.039, 'ankle': 0.039,
+    'upper_arm': 0.186, 'forearm': 0.146, 'hand': 0.108,
+    'shoulder_width': 0.259, 'hip_width': 0.191, 'foot_length': 0.152, 'foot_width': 0.055,
+}
+
+
+@dataclass(frozen=True)
+class BodyShape:
+    """Segment lengths (m) and the 16 superquadric parts of a walker.
+
+    The torso root (``torso_x/y/z`` of the pose) is the midpoint between the two hip joints. Joint
+    offsets in the torso frame (x forward, y left, z up): hips at ``(0, +-hip_width_m/2, 0)``,
+    shoulders at ``(0, +-shoulder_width_m/2, torso_length_m)``.
+
+    Attributes
+    ----------
+    height_m : float
+        Standing height, sole to vertex (m).
+    thigh_m, shank_m : float
+        Hip-knee and knee-ankle lengths (m).
+    ankle_height_m : float
+        Ankle joint above the sole (m).
+    foot_length_m, heel_m : float
+        Heel-to-toe length, and how far the heel is behind the ankle (m).
+    upper_arm_m, forearm_m, hand_m : float
+        Shoulder-elbow, elbow-wrist, wrist-fingertip lengths (m).
+    hip_width_m, shoulder_width_m : float
+        Distance between the two hip joint centres / the two shoulder joint centres (m).
+    torso_length_m : float
+        Hip joint line to shoulder joint line (m).
+    neck_m, head_m : float
+        Neck length (shoulder line to chin) and head length (chin to vertex) (m).
+    parts : tuple of Part
+        The 16 parts in :data:`PART_NAMES` order.
+    """
+
+    height_m: float
+    thigh_m: float
+    shank_m: float
+    ankle_height_m: float
+    foot_length_m: float
+    heel_m: float
+    upper_arm_m: float
+    forearm_m: float
+    hand_m: float
+    hip_width_m: float
+    shoulder_width_m: float
+    torso_length_m: float
+    neck_m: float
+    head_m: float
+    parts: tuple[Part, ...] = field(repr=False)
+
+    def __post_init__(self) -> None:
+        names = tuple(p.name for p in self.parts)
+        if names != PART_NAMES:
+            msg = f'body parts must be {PART_NAMES}, got {names}'
+            raise ValueError(msg)
+
+    @property
+    def leg_length_m(self) -> float:
+        """Hip joint to sole with the leg straight and vertical: thigh + shank + ankle height (m)."""
+        return self.thigh_m + self.shank_m + self.ankle_height_m
+
+    @property
+    def hip_ankle_m(self) -> float:
+        """Hip joint to ankle joint with the leg straight: thigh + shank (m)."""
+        return self.thigh_m + self.shank_m
+
+    @property
+    def arm_length_m(self) -> float:
+        """Shoulder joint to fingertip with the arm straight (m)."""
+        return self.upper_arm_m + self.forearm_m + self.hand_m
+
+    @property
+    def standing_hip_height_m(self) -> float:
+        """Height of the torso root above the floor when standing straight (m); equals the leg length."""
+        return self.leg_length_m
+
+    def part(self, name: str) -> Part:
+        """The part called ``name``."""
+        return self.parts[PART_NAMES.index(name)]
+
+    @classmethod
+    def from_height(cls, height_m: float = 1.75, *, width_scale: float = 1.0) -> BodyShape:
+        """A body of the given height with Winter's (Drillis-Contini) segment-length ratios.
+
+        Parameters
+        ----------
+        height_m : float
+            Standing height (m), > 0.
+        width_scale : float
+            Multiplies every girth (superquadric ``a1`` and ``a3``, and the joint spacings of hips and
+            shoulders are kept); lengths are unchanged. > 0.
+
+        Returns
+        -------
+        BodyShape
+        """
+        if not (math.isfinite(height_m) and height_m > 0):
+            msg = f'height_m must be finite and > 0, got {height_m}'
+            raise ValueError(msg)
+        if not (math.isfinite(width_scale) and width_scale > 0):
+            msg = f'width_scale must be finite and > 0, got {width_scale}'
+            raise ValueError(msg)
+        H = float(height_m)
+        r = {k: v * H for k, v in _WINTER.items()}
+        # Joint centres sit inside the body outline: hip joints ~ 0.55 of the hip (trochanteric) width
+        # apart, shoulder joints one upper-arm radius inside the shoulder width on each side.
+        hip_width = 0.55 * r['hip_width']
+        arm_r = 0.026 * H
+        shoulder_width = r['shoulder_width'] - 2 * arm_r
+        torso = r['torso']
+        neck, head = r['neck'], r['head']
+        heel = 0.22 * r['foot_length']
+        ankle = r['ankle']
+        sq = Superquadric
+        pelvis_lo, pelvis_hi = -0.035 * H, 0.10 * H
+        thorax_lo, thorax_hi = pelvis_hi - 0.01 * H, torso + 0.025 * H
+        parts = [
+            Part('head', 'torso', sq(0.055 * H, head / 2, 0.045 * H, 1.0, 1.0, 0.0, 0.0),
+                 (0.0, 0.0, torso + neck + head / 2)),
+            Part('neck', 'torso', sq(0.030 * H, 0.6 * neck + 0.01 * H, 0.028 * H, 1.0, 0.5),
+                 (0.0, 0.0, torso + neck / 2 + 0.01 * H)),
+            Part('thorax', 'torso', sq(0.062 * H, (thorax_hi - thorax_lo) / 2, r['shoulder_width'] / 2 - 0.01 * H,
+                                       0.8, 0.5, 0.1, 0.12),
+                 (0.0, 0.0, (thorax_lo + thorax_hi) / 2)),
+            Part('pelvis', 'torso', sq(0.058 * H, (pelvis_hi - pelvis_lo) / 2, r['hip_width'] / 2, 0.8, 0.6, -0.05, -0.05),
+                 (0.0, 0.0, (pelvis_lo + pelvis_hi) / 2)),
+        ]
+        ua, fa, hd = r['upper_arm'], r['forearm'], r['hand']
+        th, sh = r['thigh'], r['shank']
+        for side in ('l', 'r'):
+            parts.append(Part(f'{side}_upper_arm', f'{side}_upper_arm',
+                              sq(arm_r, ua / 2 + 0.01 * H, arm_r, 1.0, 0.6, 0.15, 0.15), (0.0, 0.0, -ua / 2)))
+        for side in ('l', 'r'):
+            parts.append(Part(f'{side}_forearm', f'{side}_forearm',
+                              sq(0.022 * H, fa / 2 + 0.008 * H, 0.022 * H, 1.0, 0.6, 0.25, 0.25), (0.0, 0.0, -fa / 2)))
+        for side in ('l', 'r'):
+            parts.append(Part(f'{side}_hand', f'{side}_forearm',
+                              sq(0.026 * H, hd / 2, 0.012 * H, 1.0, 0.7, 0.1, 0.1), (0.0, 0.0, -fa - hd / 2)))
+        for side in ('l', 'r'):
+            parts.append(Part(f'{side}_thigh', f'{side}_thigh',
+                              sq(0.048 * H, th / 2 + 0.015 * H, 0.045 * H, 1.0, 0.6, 0.3, 0.3), (0.0, 0.0, -th / 2)))
+        for side in ('l', 'r'):
+            parts.append(Part(f'{side}_shank', f'{side}_shank',
+                              sq(0.033 * H, sh / 2 + 0.01 * H, 0.031 * H, 1.0, 0.6, 0.3, 0.3), (0.0, 0.0, -sh / 2)))
+        for side in ('l', 'r'):
+            fl = r['foot_length']
+            parts.append(Part(f'{side}_foot', f'{side}_foot',
+                              sq(ankle * 0.5, fl / 2, r['foot_width'] / 2, 0.5, 0.4, -0.2, 0.2),
+                              (fl / 2 - heel, 0.0, -ankle * 0.5), axis='forward'))
+        if width_scale != 1.0:
+            parts = [replace(p, shape=p.shape.scaled_width(width_scale)) for p in parts]
+        return cls(height_m=H, thigh_m=th, shank_m=sh, ankle_height_m=ankle, foot_length_m=r['foot_length'],
+                   heel_m=heel, upper_arm_m=ua, forearm_m=fa, hand_m=hd, hip_width_m=hip_width,
+                   shoulder_width_m=shoulder_width, torso_length_m=torso, neck_m=neck, head_m=head,
+                   parts=tuple(parts))

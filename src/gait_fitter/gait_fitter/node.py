@@ -1,0 +1,100 @@
+"""gait_fitter node: /gait/cycle + /camera/mask -> /gait/joint_states, /gait/model_mask, /gait/status."""
+
+from __future__ import annotations
+
+import time
+
+from rclpy.node import Node
+from sensor_msgs.msg import CameraInfo, Image, JointState
+
+from gait_common import names
+from gait_common.node_util import QOS_STREAM, ConfigParameters, Diagnostics, declare_specs, input_qos, run_node
+from gait_common.params import FITTER_PARAMS
+from gait_common.streamcheck import StampCheckConfig
+from gait_common.sync import SyncConfig
+from gait_fitter.fitting import FitterConfig
+from gait_fitter.processor import FitterOutputs, FitterProcessor
+from gait_msgs.msg import FrameStatus, GaitCycle
+
+
+class FitterNode(Node):
+    """Thin ROS wrapper around :class:`FitterProcessor`."""
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__('gait_fitter', **kwargs)
+        self.params = ConfigParameters(self, FitterConfig, on_change=self._reconfigure)
+        p = declare_specs(self, FITTER_PARAMS)
+        self.mask_timeout_s = p['mask_timeout_s']
+        self.idle_flush_s = p['idle_flush_s']
+        self.processor = FitterProcessor(
+            self.params.config, sync=SyncConfig(window_ns=int(p['sync_window_s'] * 1e9)),
+            stamps=StampCheckConfig(clock_jump_ns=int(p['clock_jump_s'] * 1e9)),
+            camera_height_m=p['camera_height_m'], camera_pitch_rad=p['camera_pitch_rad'],
+            publish_model_mask=p['publish_model_mask'])
+        self.pub_js = self.create_publisher(JointState, names.TOPIC_JOINT_STATES, QOS_STREAM)
+        self.pub_mask = self.create_publisher(Image, names.TOPIC_MODEL_MASK, QOS_STREAM)
+        self.pub_status = self.create_publisher(FrameStatus, names.TOPIC_STATUS, QOS_STREAM)
+        self.create_subscription(GaitCycle, names.TOPIC_CYCLE, self.on_cycle, QOS_STREAM)
+        self.create_subscription(Image, names.TOPIC_MASK, self.on_mask, input_qos(p['input_qos']))
+        self.create_subscription(CameraInfo, names.TOPIC_CAMERA_INFO, self.processor.on_camera_info,
+                                 input_qos(p['input_qos']))
+        self._last_input = time.monotonic()
+        self.create_timer(0.1, self._flush_stale)
+        self.diag = Diagnostics(self, 'gait_fitter', self._diag_values)
+        self._resets = 0
+        self._idle_flushed = False
+
+    def _reconfigure(self, config: FitterConfig) -> None:
+        p = self.processor
+        p.config = config
+        p.fitter = type(p.fitter)(config)
+        p._camera_key = None
+        self.get_logger().info('fitter parameters changed; fitting restarted')
+
+    def _publish(self, out: FitterOutputs) -> None:
+        for m in out.joint_states:
+            self.pub_js.publish(m)
+        for m in out.model_masks:
+            self.pub_mask.publish(m)
+        for m in out.statuses:
+            self.pub_status.publish(m)
+        if self.processor.counters.resets != self._resets:
+            self._resets = self.processor.counters.resets
+            self.get_logger().warning(self.processor.last_reset_reason)
+            self.diag.warn(self.processor.last_reset_reason)
+
+    def on_cycle(self, msg: GaitCycle) -> None:
+        t0 = time.perf_counter()
+        self._last_input = time.monotonic()
+        self._idle_flushed = False
+        self._publish(self.processor.on_cycle(msg))
+        self.diag.timed(t0)
+
+    def on_mask(self, msg: Image) -> None:
+        self._last_input = time.monotonic()
+        self._publish(self.processor.on_mask(msg))
+
+    def _flush_stale(self) -> None:
+        idle = time.monotonic() - self._last_input
+        if idle > self.idle_flush_s and not self._idle_flushed:
+            self._idle_flushed = True
+            self._publish(self.processor.flush())
+        elif self.processor.sync.pending and idle > self.mask_timeout_s:
+            self._publish(self.processor.flush_masks())
+
+    def _diag_values(self):
+        c = self.processor.counters
+        d = {'frames': c.frames, 'fitted': c.fitted, 'resets': c.resets,
+             'mean_rqi': f'{c.rqi_sum / c.fitted:.3f}' if c.fitted else 'n/a',
+             **{f'reason.{k}': v for k, v in c.by_reason.items()}}
+        if self.processor.camera_error:
+            d['camera'] = self.processor.camera_error
+        return d
+
+
+def main(args=None) -> int:
+    return run_node(FitterNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,185 @@
+"""Message-level fitter stage: GaitCycle + masks in; JointState, model mask and FrameStatus out.
+
+No rclpy graph: the live node and the offline pipeline drive this same object.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from sensor_msgs.msg import Image, JointState
+
+from gait_common import names
+from gait_common.errors import ConfigError, ImageError
+from gait_common.msgconv import camera_from_info, fill_image_msg, mask_msg_to_bool, set_stamp, stamp_to_ns
+from gait_common.streamcheck import CLOCK_JUMP, StampCheck, StampCheckConfig
+from gait_common.sync import StampSync, SyncConfig
+from gait_fitter.fitting import (
+    CycleInfo,
+    FitInput,
+    FitResult,
+    FitterConfig,
+    FootprintInfo,
+    GaitFitter,
+    KeyFrameInfo,
+)
+from gait_msgs.msg import FrameStatus
+
+
+@dataclass
+class FitterCounters:
+    frames: int = 0
+    fitted: int = 0
+    resets: int = 0
+    rqi_sum: float = 0.0
+    by_reason: dict[str, int] = field(default_factory=dict)
+
+
+@dataclass
+class FitterOutputs:
+    """What one call produced, in publication order (one status per frame; joint states for fitted ones)."""
+
+    joint_states: list[JointState] = field(default_factory=list)
+    model_masks: list[Image] = field(default_factory=list)
+    statuses: list[FrameStatus] = field(default_factory=list)
+
+    def extend(self, other: FitterOutputs) -> None:
+        self.joint_states += other.joint_states
+        self.model_masks += other.model_masks
+        self.statuses += other.statuses
+
+
+def cycle_info(msg) -> CycleInfo:
+    """gait_msgs/GaitCycle -> CycleInfo."""
+    kfs = tuple(KeyFrameInfo(int(k.frame_index), stamp_to_ns(k.header.stamp)) for k in msg.key_frames)
+    fps = tuple(
+        FootprintInfo(int(f.peak_frame_index), stamp_to_ns(f.header.stamp),
+                      (float(f.image_point.x), float(f.image_point.y)), int(f.first_frame_index),
+                      int(f.last_frame_index),
+                      (float(f.floor_position.x), float(f.floor_position.y)) if f.has_floor_position else None)
+        for f in msg.footprints)
+    hp = float(msg.half_period_s)
+    return CycleInfo(kfs, fps, hp if math.isfinite(hp) and hp > 0 else None)
+
+
+class FitterProcessor:
+    """Times the motion model by the key frames, tunes it, and turns the results into messages."""
+
+    def __init__(self, config: FitterConfig | None = None, *, sync: SyncConfig | None = None,
+                 stamps: StampCheckConfig | None = None, camera_height_m: float = 1.0,
+                 camera_pitch_rad: float = 0.0, publish_model_mask: bool = True) -> None:
+        self.config = config or FitterConfig()
+        self.fitter = GaitFitter(self.config)
+        self.sync = StampSync(sync)
+        self.stamps = StampCheck(stamps)
+        self.camera_height_m = camera_height_m
+        self.camera_pitch_rad = camera_pitch_rad
+        self.publish_model_mask = publish_model_mask
+        self.camera_error = ''
+        self._camera_key = None
+        self.counters = FitterCounters()
+        self._headers: dict[int, object] = {}
+        self.last_reset_reason = ''
+
+    def on_camera_info(self, msg) -> None:
+        key = (tuple(float(v) for v in msg.k), int(msg.width), int(msg.height))
+        if key == self._camera_key:
+            return
+        self._camera_key = key
+        try:
+            cam = camera_from_info(msg, height_m=self.camera_height_m, pitch_rad=self.camera_pitch_rad)
+        except ConfigError as err:
+            self.camera_error = f'camera_info ignored, using the default camera: {err}'
+            return
+        self.camera_error = ''
+        self.fitter.set_camera(cam)
+
+    def on_cycle(self, msg) -> FitterOutputs:
+        out = FitterOutputs()
+        stamp = stamp_to_ns(msg.header.stamp)
+        if self.stamps.check(stamp) == CLOCK_JUMP:
+            out.extend(self._convert(self._release(self.sync.flush()) + self.fitter.flush()))
+            self.sync.reset()
+            self.fitter.reset()
+            self.counters.resets += 1
+            self.last_reset_reason = f'clock jumped back to {stamp} ns at frame {msg.frame_index}; fitter reset'
+        out.extend(self._convert(self._release(self.sync.add_primary(stamp, msg))))
+        return out
+
+    def on_mask(self, msg) -> FitterOutputs:
+        return self._convert(self._release(self.sync.add_mask(stamp_to_ns(msg.header.stamp), msg)))
+
+    def flush_masks(self) -> FitterOutputs:
+        """Release frames waiting for a mask that did not come (live mask timeout); the fitter keeps its hold."""
+        return self._convert(self._release(self.sync.flush()))
+
+    def flush(self) -> FitterOutputs:
+        """End of stream: release everything, including frames held for the first key frame."""
+        return self._convert(self._release(self.sync.flush()) + self.fitter.flush())
+
+    # -- internals ---------------------------------------------------------------------------------
+    def _release(self, released) -> list[FitResult]:
+        results: list[FitResult] = []
+        for stamp, cycle, mask_msg in released:
+            self._headers[int(cycle.frame_index)] = cycle.header
+            status, detail = cycle.status, cycle.detail
+            mask = None
+            if status == 'ok':
+                if mask_msg is None:
+                    status, detail = 'no_mask', 'no mask with this stamp arrived within the sync window'
+                else:
+                    try:
+                        mask = mask_msg_to_bool(mask_msg)
+                    except ImageError as err:
+                        status, detail = err.reason, 'mask: ' + err.detail
+            inp = FitInput(int(cycle.frame_index), stamp, mask, cycle_info(cycle), status, detail)
+            results += self.fitter.step(inp)
+        return results
+
+    def _convert(self, results: list[FitResult]) -> FitterOutputs:
+        out = FitterOutputs()
+        for r in results:
+            header = self._headers.pop(r.frame_index, None)
+            out.statuses.append(self._status_msg(r, header))
+            self.counters.frames += 1
+            self.counters.by_reason[r.reason] = self.counters.by_reason.get(r.reason, 0) + 1
+            if not r.fitted:
+                continue
+            self.counters.fitted += 1
+            self.counters.rqi_sum += float(r.rqi)
+            js = JointState()
+            js.header.stamp = header.stamp if header is not None else js.header.stamp
+            if header is None:
+                set_stamp(js.header.stamp, r.stamp_ns)
+            js.header.frame_id = names.GROUND_FRAME
+            js.name = list(names.JOINT_NAMES)
+            js.position = [float(v) for v in r.pose]
+            out.joint_states.append(js)
+            if self.publish_model_mask and r.model_mask is not None:
+                img = Image()
+                img.header = header if header is not None else js.header
+                fill_image_msg(img, r.model_mask.astype(np.uint8) * 255)
+                out.model_masks.append(img)
+        return out
+
+    @staticmethod
+    def _status_msg(r: FitResult, header) -> FrameStatus:
+        m = FrameStatus()
+        if header is not None:
+            m.header = header
+        else:
+            set_stamp(m.header.stamp, r.stamp_ns)
+        m.frame_index = int(r.frame_index)
+        m.outcome = FrameStatus.OUTCOME_FITTED if r.fitted else FrameStatus.OUTCOME_SKIPPED
+        m.reason = r.reason
+        m.detail = r.detail
+        m.timing = r.timing
+        for name in ('rqi', 'phase', 'kappa', 'knee_scale', 'shoulder_scale', 'elbow_scale', 'person_height_m'):
+            v = getattr(r, name)
+            setattr(m, name, float(v) if v is not None else math.nan)
+        m.prev_key_frame_index = int(r.prev_key_frame_index)
+        m.next_key_frame_index = int(r.next_key_frame_index)
+        return m
+

@@ -1,0 +1,246 @@
+"""Fast silhouette and part-label rendering of the superquadric body through a pinhole camera.
+
+Each part's surface is sampled once (in its segment frame); a render transforms the samples with the
+forward kinematics, projects them, and fills the convex hull of each part's image with
+``cv2.fillConvexPoly`` (sub-pixel, ``shift`` = 4 fractional bits). Tapered superquadrics with
+``e1, e2 <= 1`` are (near) convex, and the projection of a convex body is the convex hull of its
+projected surface, so the hull is the part's silhouette up to the sampling density.
+
+Pixel convention (``docs/design.md``): ``uv`` has its origin at the top-left pixel corner, so the
+centre of pixel (row i, column j) is ``(j + 0.5, i + 0.5)``; a pixel is set when its centre is inside.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from gait_common.camera import CameraModel
+from gait_fitter.body import BodyShape
+from gait_fitter.kinematics import segment_transforms_one
+
+_SHIFT = 4
+_SCALE = float(1 << _SHIFT)
+# cv2.fillConvexPoly also fills pixels whose centres lie up to half a pixel outside the polygon; moving
+# every edge inward by half a pixel makes "pixel set <=> its centre is inside the part's image" hold.
+_INSET_PX = 0.5
+#: Parts whose nearest sample is closer than this to the camera plane are not drawn (m).
+MIN_DEPTH_M = 1e-3
+
+
+def _inset(hulls: list[np.ndarray], d: float) -> list[np.ndarray | None]:
+    """Move every edge of each convex polygon inward by ``d`` (vectorised over all polygons).
+
+    A polygon thinner than ``2 d`` collapses; it is returned as None (no pixel centre inside it).
+    """
+    sizes = np.array([len(h) for h in hulls])
+    V = np.concatenate(hulls)
+    first = np.cumsum(sizes) - sizes
+    start = np.repeat(first, sizes)
+    n = np.repeat(sizes, sizes)
+    local = np.arange(len(V)) - start
+    nxt = start + (local + 1) % n
+    prv = start + (local - 1) % n
+    cross = V[:, 0] * V[nxt, 1] - V[:, 1] * V[nxt, 0]
+    area2 = np.add.reduceat(cross, first)
+    sign = np.repeat(np.where(area2 >= 0, 1.0, -1.0), sizes)
+    e_in = V - V[prv]
+    e_out = V[nxt] - V
+    e_in /= np.maximum(np.linalg.norm(e_in, axis=1), 1e-9)[:, None]
+    e_out /= np.maximum(np.linalg.norm(e_out, axis=1), 1e-9)[:, None]
+    n_in = np.stack([-e_in[:, 1], e_in[:, 0]], axis=1) * sign[:, None]
+    n_out = np.stack([-e_out[:, 1], e_out[:, 0]], axis=1) * sign[:, None]
+    denom = np.maximum(1.0 + np.einsum('ij,ij->i', n_in, n_out), 0.2)
+    W = V + d * (n_in + n_out) / denom[:, None]
+    cross_w = W[:, 0] * W[nxt, 1] - W[:, 1] * W[nxt, 0]
+    area2_w = np.add.reduceat(cross_w, first)
+    ok = (sizes >= 3) & (area2 * area2_w > 0) & (np.abs(area2_w) < np.abs(area2))
+    return [w if good else None for w, good in zip(np.split(W, np.cumsum(sizes)[:-1]), ok, strict=True)]
+
+
+def _check_roi(roi: tuple[int, int, int, int]) -> tuple[int, int, int, int]:
+    if len(roi) != 4:
+        msg = f'roi must be (x0, y0, width, height), got {roi!r}'
+        raise ValueError(msg)
+    x0, y0, w, h = (int(v) for v in roi)
+    if w <= 0 or h <= 0:
+        msg = f'roi width and height must be > 0, got {w}x{h}'
+        raise ValueError(msg)
+    return x0, y0, w, h
+
+
+class SilhouetteRenderer:
+    """Render the body's silhouette or per-part labels for a pose.
+
+    Parameters
+    ----------
+    body : BodyShape
+    camera : CameraModel
+    n_theta, n_phi : int
+        Surface samples per part (latitude, longitude). The defaults keep the hull area within about
+        1 % of the analytic one for ellipsoid-like parts.
+    """
+
+    def __init__(self, body: BodyShape, camera: CameraModel, *, n_theta: int = 9, n_phi: int = 24) -> None:
+        self.body = body
+        self.camera = camera
+        self.shape = (camera.height, camera.width)
+        pts = []
+        for part in body.parts:
+            local = part.shape.surface_points(n_theta, n_phi)
+            M = part.mount()
+            pts.append(local @ M[:3, :3].T + M[:3, 3])
+        #: (16, M, 3) surface samples of every part in its segment frame.
+        self.points = np.stack(pts)
+        self._seg_of_part = [part.segment for part in body.parts]
+        # Fold the camera into one 3x4 matrix: pixel-homogeneous = P @ [X, 1], with the -0.5 shift from
+        # the corner-origin uv convention to OpenCV's pixel-centre drawing coordinates.
+        Kc = camera.K.copy()
+        Kc[0, 2] -= 0.5
+        Kc[1, 2] -= 0.5
+        self._P = Kc @ np.hstack([camera.R_cw, camera.t_cw[:, None]])
+        self._Rc = camera.R_cw[2]
+        self._tc = camera.t_cw[2]
+
+    # -- geometry ------------------------------------------------------------------------------------
+    def _part_transforms(self, pose: np.ndarray) -> np.ndarray:
+        p = np.asarray(pose, dtype=float)
+        if p.shape != (12,):
+            msg = f'pose must have shape (12,), got {p.shape}'
+            raise ValueError(msg)
+        segs = segment_transforms_one(p, self.body)
+        return np.stack([segs[s] for s in self._seg_of_part])  # (16, 4, 4) segment -> ground
+
+    def world_points(self, pose: np.ndarray) -> np.ndarray:
+        """Surface samples of every part in the ground frame, ``(16, M, 3)`` (m)."""
+        T = self._part_transforms(pose)
+        return np.matmul(self.points, T[:, :3, :3].transpose(0, 2, 1)) + T[:, None, :3, 3]
+
+    def project(self, pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Project every part's surface samples.
+
+        Parameters
+        ----------
+        pose : (12,) array
+
+        Returns
+        -------
+        uv : (16, M, 2) array
+            Pixel coordinates (corner-origin convention of ``docs/design.md``).
+        depth : (16, M) array
+            Camera z (m).
+        """
+        A = np.matmul(self._P, self._part_transforms(pose))  # (16, 3, 4): segment -> pixel-homogeneous
+        h = np.matmul(self.points, A[:, :, :3].transpose(0, 2, 1)) + A[:, None, :, 3]
+        z = h[..., 2]
+        uv = h[..., :2] / np.maximum(z, MIN_DEPTH_M)[..., None] + 0.5
+        return uv, z
+
+    def hulls(self, pose: np.ndarray, *, inset_px: float = 0.0) -> list[np.ndarray | None]:
+        """Convex hull of each part's image, ``(K, 2)`` float in corner-origin pixels, or None if not drawable.
+
+        ``inset_px`` moves every edge inward by that distance (the renderer uses 0.5, see :meth:`render`).
+        """
+        uv, z = self.project(pose)
+        return self._hulls(uv, z, inset_px)
+
+    @staticmethod
+    def _hulls(uv: np.ndarray, z: np.ndarray, inset_px: float) -> list[np.ndarray | None]:
+        keep = [i for i in range(uv.shape[0]) if z[i].min() > MIN_DEPTH_M]
+        hl = [cv2.convexHull(uv[i].astype(np.float32)).reshape(-1, 2).astype(float) for i in keep]
+        out: list[np.ndarray | None] = [None] * uv.shape[0]
+        if not hl:
+            return out
+        if inset_px:
+            hl = _inset(hl, inset_px)
+        for i, h in zip(keep, hl, strict=True):
+            out[i] = h
+        return out
+
+    def bbox(self, pose: np.ndarray, *, margin_px: int = 0) -> tuple[int, int, int, int]:
+        """Integer ROI ``(x0, y0, width, height)`` holding the whole projected body (may exceed the image)."""
+        uv, z = self.project(pose)
+        ok = z > MIN_DEPTH_M
+        if not ok.any():
+            return 0, 0, 1, 1
+        u, v = uv[..., 0][ok], uv[..., 1][ok]
+        x0, y0 = int(np.floor(u.min())) - margin_px, int(np.floor(v.min())) - margin_px
+        x1, y1 = int(np.ceil(u.max())) + margin_px, int(np.ceil(v.max())) + margin_px
+        return x0, y0, max(1, x1 - x0), max(1, y1 - y0)
+
+    # -- rendering -----------------------------------------------------------------------------------
+    def _draw(self, pose: np.ndarray, roi: tuple[int, int, int, int] | None, labels: bool) -> np.ndarray:
+        if roi is None:
+            x0, y0, (h, w) = 0, 0, self.shape
+        else:
+            x0, y0, w, h = _check_roi(roi)
+        uv, z = self.project(pose)
+        hulls = self._hulls(uv, z, _INSET_PX)
+        off = np.array([x0 + 0.5, y0 + 0.5])
+        img = np.zeros((h, w), np.uint8)
+        order = np.argsort(-z.mean(axis=1)) if labels else range(len(hulls))
+        for i in order:
+            hull = hulls[i]
+            if hull is None:
+                continue
+            fixed = np.rint((hull - off) * _SCALE).astype(np.int32)
+            cv2.fillConvexPoly(img, fixed, int(i) + 1 if labels else 1, lineType=cv2.LINE_8, shift=_SHIFT)
+        return img
+
+    def render(self, pose: np.ndarray, *, roi: tuple[int, int, int, int] | None = None) -> np.ndarray:
+        """Silhouette mask of the body.
+
+        Parameters
+        ----------
+        pose : (12,) array
+            Pose in :data:`gait_common.names.JOINT_NAMES` order.
+        roi : (x0, y0, width, height), optional
+            Render only this window of the image (pixels); the result then has shape ``(height, width)``
+            and pixel (0, 0) is image pixel (y0, x0).
+
+        Returns
+        -------
+        mask : (H, W) bool array
+        """
+        return self._draw(pose, roi, labels=False).view(bool)
+
+    def render_roi(self, pose: np.ndarray, roi: tuple[int, int, int, int]) -> np.ndarray:
+        """Same as ``render(pose, roi=roi)``."""
+        return self.render(pose, roi=roi)
+
+    def render_labels(self, pose: np.ndarray, *, roi: tuple[int, int, int, int] | None = None) -> np.ndarray:
+        """Part-label image: 0 background, ``k`` for part ``PART_NAMES[k - 1]`` (1..16).
+
+        Parts are painted far to near (by mean camera depth of their samples), so nearer parts
+        overwrite farther ones.
+
+        Returns
+        -------
+        labels : (H, W) uint8 array
+        """
+        return self._draw(pose, roi, labels=True)
+
+
+def rqi(model_mask: np.ndarray, silhouette: np.ndarray) -> float:
+    """Registration quality index of the paper: overlap / (model + silhouette - overlap).
+
+    Parameters
+    ----------
+    model_mask, silhouette : (H, W) bool arrays
+        Rendered model and observed silhouette (non-zero = inside).
+
+    Returns
+    -------
+    float
+        In [0, 1]; 1 for identical non-empty masks, 0 when both are empty.
+    """
+    a = np.asarray(model_mask)
+    b = np.asarray(silhouette)
+    if a.shape != b.shape or a.ndim != 2:
+        msg = f'model_mask and silhouette must be 2-D of the same shape, got {a.shape} and {b.shape}'
+        raise ValueError(msg)
+    a = a.astype(bool, copy=False)
+    b = b.astype(bool, copy=False)
+    inter = np.count_nonzero(a & b)
+    union = np.count_nonzero(a) + np.count_nonzero(b) - inter
+    return inter / union if union else 0.0

@@ -1,0 +1,95 @@
+"""gait_keyframes node: /gait/tracks + /camera/mask -> /gait/cycle, /gait/key_frames, /gait/footprints."""
+
+from __future__ import annotations
+
+import time
+
+from rclpy.node import Node
+from sensor_msgs.msg import CameraInfo, Image
+
+from gait_common import names
+from gait_common.node_util import QOS_STREAM, ConfigParameters, Diagnostics, declare_specs, input_qos, run_node
+from gait_common.params import KEYFRAMES_PARAMS
+from gait_common.streamcheck import StampCheckConfig
+from gait_common.sync import SyncConfig
+from gait_keyframes.events import EventConfig
+from gait_keyframes.footprints import FootprintConfig
+from gait_keyframes.processor import KeyframeOutputs, KeyframeProcessor
+from gait_msgs.msg import Footprint, GaitCycle, KeyFrame, Tracks
+
+
+class KeyframesNode(Node):
+    """Thin ROS wrapper around :class:`KeyframeProcessor`."""
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__('gait_keyframes', **kwargs)
+        self.ev_params = ConfigParameters(self, EventConfig, prefix='events.', on_change=self._reconfigure)
+        self.fp_params = ConfigParameters(self, FootprintConfig, prefix='footprints.',
+                                          on_change=self._reconfigure)
+        p = declare_specs(self, KEYFRAMES_PARAMS)
+        self.mask_timeout_s = p['mask_timeout_s']
+        self.processor = KeyframeProcessor(
+            self.ev_params.config, self.fp_params.config, sync=SyncConfig(window_ns=int(p['sync_window_s'] * 1e9)),
+            stamps=StampCheckConfig(clock_jump_ns=int(p['clock_jump_s'] * 1e9)),
+            camera_height_m=p['camera_height_m'], camera_pitch_rad=p['camera_pitch_rad'])
+        self.pub_cycle = self.create_publisher(GaitCycle, names.TOPIC_CYCLE, QOS_STREAM)
+        self.pub_kf = self.create_publisher(KeyFrame, names.TOPIC_KEY_FRAMES, QOS_STREAM)
+        self.pub_fp = self.create_publisher(Footprint, names.TOPIC_FOOTPRINTS, QOS_STREAM)
+        self.create_subscription(Tracks, names.TOPIC_TRACKS, self.on_tracks, QOS_STREAM)
+        self.create_subscription(Image, names.TOPIC_MASK, self.on_mask, input_qos(p['input_qos']))
+        self.create_subscription(CameraInfo, names.TOPIC_CAMERA_INFO, self.processor.on_camera_info,
+                                 input_qos(p['input_qos']))
+        self._last_input = time.monotonic()
+        self.create_timer(0.1, self._flush_stale)
+        self.diag = Diagnostics(self, 'gait_keyframes', self._diag_values)
+        self._resets = 0
+
+    def _reconfigure(self, _config) -> None:
+        p = self.processor
+        p.event_config, p.footprint_config = self.ev_params.config, self.fp_params.config
+        p.events = type(p.events)(p.event_config)
+        p.reset()
+        self.get_logger().info('key-frame parameters changed; event detection restarted')
+
+    def _publish(self, out: KeyframeOutputs) -> None:
+        # Events first, so a GaitCycle never names an event its subscribers have not been sent.
+        for m in out.key_frames:
+            self.pub_kf.publish(m)
+        for m in out.footprints:
+            self.pub_fp.publish(m)
+        for m in out.cycles:
+            self.pub_cycle.publish(m)
+        if self.processor.counters.resets != self._resets:
+            self._resets = self.processor.counters.resets
+            self.get_logger().warning(self.processor.last_reset_reason)
+            self.diag.warn(self.processor.last_reset_reason)
+
+    def on_tracks(self, msg: Tracks) -> None:
+        t0 = time.perf_counter()
+        self._last_input = time.monotonic()
+        self._publish(self.processor.on_tracks(msg))
+        self.diag.timed(t0)
+
+    def on_mask(self, msg: Image) -> None:
+        self._last_input = time.monotonic()
+        self._publish(self.processor.on_mask(msg))
+
+    def _flush_stale(self) -> None:
+        if self.processor.sync.pending and time.monotonic() - self._last_input > self.mask_timeout_s:
+            self._publish(self.processor.flush())
+
+    def _diag_values(self):
+        c = self.processor.counters
+        d = {'frames': c.frames, 'key_frames': c.key_frames, 'peaks': c.peaks, 'footprints': c.footprints,
+             'resets': c.resets}
+        if self.processor.camera_error:
+            d['camera'] = self.processor.camera_error
+        return d
+
+
+def main(args=None) -> int:
+    return run_node(KeyframesNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,213 @@
+"""Message-level key-frame stage: Tracks + masks in; GaitCycle per frame, KeyFrame and Footprint events out.
+
+No rclpy graph: the live node and the offline pipeline drive this same object.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass, field
+
+import numpy as np
+from geometry_msgs.msg import Point
+
+from gait_common.errors import ConfigError, ImageError
+from gait_common.msgconv import camera_from_info, mask_msg_to_bool, set_stamp, stamp_to_ns
+from gait_common.streamcheck import CLOCK_JUMP, OK, StampCheck, StampCheckConfig
+from gait_common.sync import StampSync, SyncConfig
+from gait_keyframes.events import KEY_FRAME, PEAK, EventConfig, GaitEvent, GaitEventDetector
+from gait_keyframes.footprints import Footprint, FootprintConfig, FootprintDetector
+from gait_msgs.msg import Footprint as FootprintMsg
+from gait_msgs.msg import GaitCycle, KeyFrame
+
+#: How many recent events each GaitCycle carries.
+HISTORY = 8
+
+
+@dataclass
+class KeyframeCounters:
+    frames: int = 0
+    key_frames: int = 0
+    peaks: int = 0
+    footprints: int = 0
+    resets: int = 0
+    by_status: dict[str, int] = field(default_factory=dict)
+
+
+@dataclass
+class KeyframeOutputs:
+    """What one call produced, in publication order."""
+
+    cycles: list[GaitCycle] = field(default_factory=list)
+    key_frames: list[KeyFrame] = field(default_factory=list)
+    footprints: list[FootprintMsg] = field(default_factory=list)
+
+    def extend(self, other: KeyframeOutputs) -> None:
+        self.key_frames += other.key_frames
+        self.footprints += other.footprints
+        self.cycles += other.cycles
+
+
+class KeyframeProcessor:
+    """Key frames, mid-stance peaks and footprints from the tracker's trajectory and the masks."""
+
+    def __init__(self, events: EventConfig | None = None, footprints: FootprintConfig | None = None, *,
+                 sync: SyncConfig | None = None, stamps: StampCheckConfig | None = None,
+                 camera_height_m: float = 1.0, camera_pitch_rad: float = 0.0) -> None:
+        self.event_config = events or EventConfig()
+        self.footprint_config = footprints or FootprintConfig()
+        self.events = GaitEventDetector(self.event_config)
+        self.feet = FootprintDetector(self.footprint_config)
+        self.sync = StampSync(sync)
+        self.stamps = StampCheck(stamps)
+        self.camera_height_m = camera_height_m
+        self.camera_pitch_rad = camera_pitch_rad
+        self.camera = None
+        self.camera_error = ''
+        self.counters = KeyframeCounters()
+        self._key_frames: deque[KeyFrame] = deque(maxlen=HISTORY)
+        self._footprints: deque[FootprintMsg] = deque(maxlen=HISTORY)
+        self._peaks: deque[tuple[int, int]] = deque(maxlen=HISTORY)
+        self.last_reset_reason = ''
+
+    def reset(self) -> None:
+        self.events.reset()
+        self.feet = FootprintDetector(self.footprint_config)
+        self.sync.reset()
+        self._key_frames.clear()
+        self._footprints.clear()
+        self._peaks.clear()
+
+    def on_camera_info(self, msg) -> None:
+        try:
+            self.camera = camera_from_info(msg, height_m=self.camera_height_m, pitch_rad=self.camera_pitch_rad)
+            self.camera_error = ''
+        except ConfigError as err:
+            self.camera, self.camera_error = None, f'camera_info ignored: {err}'
+
+    def on_tracks(self, msg) -> KeyframeOutputs:
+        out = KeyframeOutputs()
+        stamp = stamp_to_ns(msg.header.stamp)
+        verdict = self.stamps.check(stamp)
+        if verdict == CLOCK_JUMP:
+            out.extend(self._release(self.sync.flush()))
+            self.reset()
+            self.counters.resets += 1
+            self.last_reset_reason = f'clock jumped back to {stamp} ns at frame {msg.frame_index}; events reset'
+        elif verdict != OK and msg.status == 'ok':
+            # The tracker already flags its own stamp problems; this catches a re-stamped Tracks stream.
+            msg.status, msg.detail = verdict, 'tracks stamp not after the previous one'
+        out.extend(self._release(self.sync.add_primary(stamp, msg)))
+        return out
+
+    def on_mask(self, msg) -> KeyframeOutputs:
+        return self._release(self.sync.add_mask(stamp_to_ns(msg.header.stamp), msg))
+
+    def flush(self) -> KeyframeOutputs:
+        return self._release(self.sync.flush())
+
+    # -- internals ---------------------------------------------------------------------------------
+    def _release(self, released) -> KeyframeOutputs:
+        out = KeyframeOutputs()
+        for _, tracks, mask_msg in released:
+            self._process(tracks, mask_msg, out)
+        return out
+
+    def _process(self, tracks, mask_msg, out: KeyframeOutputs) -> None:
+        index = int(tracks.frame_index)
+        stamp = stamp_to_ns(tracks.header.stamp)
+        self.counters.frames += 1
+        stamp_problem = tracks.status in ('duplicate_stamp', 'out_of_order')
+        y = float(tracks.trajectory_y) if (tracks.has_trajectory and not stamp_problem) else math.nan
+        events: list[GaitEvent] = [] if stamp_problem else self.events.step(index, stamp, y)
+
+        mask = None
+        if mask_msg is not None and tracks.status == 'ok':
+            try:
+                mask = mask_msg_to_bool(mask_msg)
+            except ImageError:
+                mask = None
+        H = np.asarray(tracks.homography, dtype=float).reshape(3, 3)
+        new_feet: list[Footprint] = [] if stamp_problem else list(self.feet.step(index, stamp, mask, H))
+
+        for ev in events:
+            if ev.kind == KEY_FRAME:
+                out.key_frames.append(self._key_frame_msg(ev, tracks.header.frame_id))
+                self.counters.key_frames += 1
+            elif ev.kind == PEAK:
+                self._peaks.append((ev.frame_index, ev.stamp_ns))
+                self.counters.peaks += 1
+                new_feet += list(self.feet.add_peak(ev) or [])
+        for fp in new_feet:
+            out.footprints.append(self._footprint_msg(fp, tracks.header.frame_id))
+            self.counters.footprints += 1
+        out.cycles.append(self._cycle_msg(tracks, y))
+        self.counters.by_status[tracks.status] = self.counters.by_status.get(tracks.status, 0) + 1
+
+    def _key_frame_msg(self, ev: GaitEvent, frame_id: str) -> KeyFrame:
+        m = KeyFrame()
+        set_stamp(m.header.stamp, ev.stamp_ns)
+        m.header.frame_id = frame_id
+        m.frame_index = int(ev.frame_index)
+        m.confirmed_frame_index = int(ev.confirmed_frame_index)
+        m.trajectory_y = float(ev.value)
+        prev = self._key_frames[-1] if self._key_frames else None
+        m.half_period_s = (ev.stamp_ns - stamp_to_ns(prev.header.stamp)) * 1e-9 if prev else math.nan
+        self._key_frames.append(m)
+        return m
+
+    def _footprint_msg(self, fp: Footprint, frame_id: str) -> FootprintMsg:
+        m = FootprintMsg()
+        set_stamp(m.header.stamp, fp.peak_stamp_ns)
+        m.header.frame_id = frame_id
+        m.peak_frame_index = int(fp.peak_frame_index)
+        m.image_point = Point(x=float(fp.image_point[0]), y=float(fp.image_point[1]), z=0.0)
+        m.stabilised_point = Point(x=float(fp.stabilised_point[0]), y=float(fp.stabilised_point[1]), z=0.0)
+        m.first_frame_index = int(fp.first_frame_index)
+        m.last_frame_index = int(fp.last_frame_index)
+        m.n_points = int(fp.n_points)
+        m.has_floor_position = False
+        if self.camera is not None:
+            p = self.camera.floor_point(np.asarray(fp.image_point, dtype=float))
+            if np.all(np.isfinite(p)):
+                m.has_floor_position = True
+                m.floor_position = Point(x=float(p[0]), y=float(p[1]), z=0.0)
+        prev = self._footprints[-1] if self._footprints else None
+        prev2 = self._footprints[-2] if len(self._footprints) > 1 else None
+        nan = math.nan
+        m.step_length_px = nan
+        m.step_length_m = nan
+        m.stride_length_m = nan
+        if prev is not None:
+            m.step_length_px = math.hypot(m.stabilised_point.x - prev.stabilised_point.x,
+                                          m.stabilised_point.y - prev.stabilised_point.y)
+            if m.has_floor_position and prev.has_floor_position:
+                m.step_length_m = _dist(m.floor_position, prev.floor_position)
+        if prev2 is not None and m.has_floor_position and prev2.has_floor_position:
+            m.stride_length_m = _dist(m.floor_position, prev2.floor_position)
+        self._footprints.append(m)
+        return m
+
+    def _cycle_msg(self, tracks, y: float) -> GaitCycle:
+        m = GaitCycle()
+        m.header = tracks.header
+        m.frame_index = tracks.frame_index
+        m.status = tracks.status
+        m.detail = tracks.detail
+        m.has_trajectory = not math.isnan(y)
+        m.trajectory_y = y
+        m.key_frames = list(self._key_frames)
+        m.footprints = list(self._footprints)
+        m.peak_frame_indices = [p[0] for p in self._peaks]
+        m.peak_stamps_ns = [p[1] for p in self._peaks]
+        hp = self.events.half_period_s()
+        m.half_period_s = float(hp) if hp else math.nan
+        cad = self.events.cadence_steps_per_min()
+        m.cadence_steps_per_min = float(cad) if cad else math.nan
+        m.lag_frames = int(self.events.lag_frames)
+        return m
+
+
+def _dist(a: Point, b: Point) -> float:
+    return math.hypot(a.x - b.x, a.y - b.y)
