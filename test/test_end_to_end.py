@@ -58,11 +58,12 @@ def test_process_key_frames_match_ground_truth(processed, bag_inputs):
 def test_process_joint_angles_near_ground_truth(processed, bag_inputs):
     _, out = processed
     truth = _by_stamp(bag_inputs[names.TOPIC_GT_JOINT_STATES])
-    errs = []
-    for j in out[names.TOPIC_JOINT_STATES]:
-        gt = truth[stamp_ns(j)]
-        errs.append(np.asarray(j.position[4:]) - np.asarray(gt.position[4:]))
-    rmse_deg = np.degrees(np.sqrt(np.mean(np.square(errs), axis=0)))
+    est = np.array([j.position[4:] for j in out[names.TOPIC_JOINT_STATES]])
+    gt = np.array([truth[stamp_ns(j)].position[4:] for j in out[names.TOPIC_JOINT_STATES]])
+    # Left and right cannot be told apart in a lateral silhouette: score the better global assignment.
+    swapped = est[:, [1, 0, 3, 2, 5, 4, 7, 6]]
+    rmse_deg = min((np.degrees(np.sqrt(np.mean(np.square(e - gt), axis=0))) for e in (est, swapped)),
+                   key=lambda r: float(np.sum(r)))
     # hips and knees within 10 deg RMSE: the chain times the motion model correctly
     assert np.all(rmse_deg[:4] < 10.0), dict(zip(names.JOINT_NAMES[4:], rmse_deg.round(1), strict=True))
 

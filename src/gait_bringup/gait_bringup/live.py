@@ -130,6 +130,7 @@ def run_live(bag, out_bag, *, params_file=None, rate: float = 1.0, domain_id: in
     published_stamps: dict[int, float] = {}
     latencies: list[float] = []
     lock = threading.Lock()
+    cycle_raw: dict[str, bytes] = {}
     try:
         rec_node = rclpy.create_node('gait_live_recorder', context=context)
         play_node = rclpy.create_node('gait_live_player', context=context)
@@ -155,6 +156,9 @@ def run_live(bag, out_bag, *, params_file=None, rate: float = 1.0, domain_id: in
                     sent = published_stamps.get(stamp)
                     if sent is not None:
                         latencies.append(time.monotonic() - sent)
+            elif topic == '/' + names.TOPIC_CYCLE:
+                with lock:
+                    cycle_raw['last'] = raw
             elif topic in ('/' + names.TOPIC_KEY_FRAMES, '/' + names.TOPIC_FOOTPRINTS):
                 with lock:
                     summary.add(topic, None)
@@ -217,6 +221,10 @@ def run_live(bag, out_bag, *, params_file=None, rate: float = 1.0, domain_id: in
             wall = time.perf_counter() - t_start
             thread.join(timeout=5)
         summary.frames_in = player.published.get(image_topic, 0)
+        if 'last' in cycle_raw:
+            from gait_msgs.msg import GaitCycle
+
+            summary.add(names.TOPIC_CYCLE, deserialize_message(cycle_raw['last'], GaitCycle))
         summary.wall_s = wall
         received = dict(rec.counts)
         published = dict(player.published)

@@ -9,6 +9,7 @@ import time
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.executors import ExternalShutdownException
 from rclpy.qos import (
     DurabilityPolicy,
@@ -28,7 +29,7 @@ QOS_STREAM = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE, histo
 QOS_LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
 #: Inputs with ``input_qos:=reliable``: the player's and recorder's profile.
-QOS_INPUT_RELIABLE = QoSProfile(depth=30, reliability=ReliabilityPolicy.RELIABLE,
+QOS_INPUT_RELIABLE = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                                 history=HistoryPolicy.KEEP_LAST, durability=DurabilityPolicy.VOLATILE)
 
 
@@ -110,6 +111,15 @@ def input_qos(kind: str) -> QoSProfile:
         return QOS_INPUT_RELIABLE
     msg = f"input_qos must be 'sensor_data' or 'reliable', got {kind!r}"
     raise ConfigError(msg)
+
+
+def qos_warning_callbacks(node, topic: str) -> SubscriptionEventCallbacks:
+    """Report a QoS mismatch with the publishers of ``topic`` instead of staying silent."""
+    def incompatible(event):
+        node.get_logger().error(
+            f'{topic}: a publisher has incompatible QoS (policy id {event.last_policy_kind}); '
+            f'no data will arrive from it. Try input_qos:=sensor_data.')
+    return SubscriptionEventCallbacks(incompatible_qos=incompatible)
 
 
 class Diagnostics:

@@ -8,7 +8,15 @@ from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image, JointState
 
 from gait_common import names
-from gait_common.node_util import QOS_STREAM, ConfigParameters, Diagnostics, declare_specs, input_qos, run_node
+from gait_common.node_util import (
+    QOS_STREAM,
+    ConfigParameters,
+    Diagnostics,
+    declare_specs,
+    input_qos,
+    qos_warning_callbacks,
+    run_node,
+)
 from gait_common.params import FITTER_PARAMS
 from gait_common.streamcheck import StampCheckConfig
 from gait_common.sync import SyncConfig
@@ -35,7 +43,8 @@ class FitterNode(Node):
         self.pub_mask = self.create_publisher(Image, names.TOPIC_MODEL_MASK, QOS_STREAM)
         self.pub_status = self.create_publisher(FrameStatus, names.TOPIC_STATUS, QOS_STREAM)
         self.create_subscription(GaitCycle, names.TOPIC_CYCLE, self.on_cycle, QOS_STREAM)
-        self.create_subscription(Image, names.TOPIC_MASK, self.on_mask, input_qos(p['input_qos']))
+        self.create_subscription(Image, names.TOPIC_MASK, self.on_mask, input_qos(p['input_qos']),
+                                 event_callbacks=qos_warning_callbacks(self, names.TOPIC_MASK))
         self.create_subscription(CameraInfo, names.TOPIC_CAMERA_INFO, self.processor.on_camera_info,
                                  input_qos(p['input_qos']))
         self._last_input = time.monotonic()

@@ -8,7 +8,15 @@ from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image
 
 from gait_common import names
-from gait_common.node_util import QOS_STREAM, ConfigParameters, Diagnostics, declare_specs, input_qos, run_node
+from gait_common.node_util import (
+    QOS_STREAM,
+    ConfigParameters,
+    Diagnostics,
+    declare_specs,
+    input_qos,
+    qos_warning_callbacks,
+    run_node,
+)
 from gait_common.params import KEYFRAMES_PARAMS
 from gait_common.streamcheck import StampCheckConfig
 from gait_common.sync import SyncConfig
@@ -36,7 +44,8 @@ class KeyframesNode(Node):
         self.pub_kf = self.create_publisher(KeyFrame, names.TOPIC_KEY_FRAMES, QOS_STREAM)
         self.pub_fp = self.create_publisher(Footprint, names.TOPIC_FOOTPRINTS, QOS_STREAM)
         self.create_subscription(Tracks, names.TOPIC_TRACKS, self.on_tracks, QOS_STREAM)
-        self.create_subscription(Image, names.TOPIC_MASK, self.on_mask, input_qos(p['input_qos']))
+        self.create_subscription(Image, names.TOPIC_MASK, self.on_mask, input_qos(p['input_qos']),
+                                 event_callbacks=qos_warning_callbacks(self, names.TOPIC_MASK))
         self.create_subscription(CameraInfo, names.TOPIC_CAMERA_INFO, self.processor.on_camera_info,
                                  input_qos(p['input_qos']))
         self._last_input = time.monotonic()

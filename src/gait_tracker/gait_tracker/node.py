@@ -5,26 +5,24 @@ from __future__ import annotations
 import time
 
 from rclpy.node import Node
-from rclpy.qos_event import SubscriptionEventCallbacks
 from sensor_msgs.msg import Image
 
 from gait_common import names
-from gait_common.node_util import QOS_STREAM, ConfigParameters, Diagnostics, declare_specs, input_qos, run_node
+from gait_common.node_util import (
+    QOS_STREAM,
+    ConfigParameters,
+    Diagnostics,
+    declare_specs,
+    input_qos,
+    qos_warning_callbacks,
+    run_node,
+)
 from gait_common.params import TRACKER_PARAMS
 from gait_common.streamcheck import StampCheckConfig
 from gait_common.sync import SyncConfig
 from gait_msgs.msg import Tracks
 from gait_tracker.processor import TrackerProcessor
 from gait_tracker.tracking import TrackerConfig
-
-
-def qos_warning_callbacks(node: Node, topic: str) -> SubscriptionEventCallbacks:
-    """Report a QoS mismatch with the publishers of ``topic`` instead of staying silent."""
-    def incompatible(event):
-        node.get_logger().error(
-            f'{topic}: a publisher has incompatible QoS (policy id {event.last_policy_kind}); '
-            f'no data will arrive from it. Try input_qos:=sensor_data.')
-    return SubscriptionEventCallbacks(incompatible_qos=incompatible)
 
 
 class TrackerNode(Node):

@@ -1,0 +1,1315 @@
+"""Key-frame tuning of the generic motion model (Sappa et al. 2005, sec. 3.3) and a per-frame baseline.
+
+``GaitFitter`` turns a stream of silhouettes plus the key frames / footprints found upstream into one
+12-DOF pose per frame. No ROS here: the live node and the offline pipeline feed the same object frame by
+frame, so both give identical results.
+
+Key-frame mode (the paper)
+--------------------------
+Timing. Key frames (double support) alternate legs: phase 0 (right leg leading) and 0.5 (left leading).
+In a lateral binary silhouette left and right are indistinguishable (mirror-symmetric legs, and the
+arm / leg occlusion order does not change a binary mask), so the assignment is FIXED: the first key frame
+seen after a reset gets ``FitterConfig.first_key_frame_phase`` (default 0, right leading) and each later
+key frame adds ``0.5 * round(dt / half_period)`` (so one missed key frame does not swap the legs). The
+phase of any frame is interpolated between the stamps of the bracketing key frames, or extrapolated
+with the current half period (stamps, not indices, so dropped frames do not matter).
+
+Hip (closed chain). At key frame i both feet are on the floor: the two footprints of that double
+support (the trailing one, planted at key frame i - 1, and the leading one, planted at i) give the step
+length on the floor, and ``MotionModel.kappa_for_step`` (the exact inverse of the body model; here a
+tabulated version of it) gives ``kappa_i``. ``kappa_i`` applies from a quarter cycle before key frame i
+to halfway to key frame i + 1, i.e. to the frames whose nearest key frame is i (``kappa_blend =
+'piecewise'``, the paper; ``'linear'`` interpolates between key frames instead). When the leading
+footprint is not confirmed yet (online it is confirmed about a quarter cycle after the key frame), the
+step is measured from the silhouette: ``kappa`` maximising the RQI of the key frame with the trailing
+foot anchored (golden-section); it is replaced by the footprint value once that arrives.
+
+Placement (pivot foot, Fig. 7). Between key frames i and i + 1 the foot that led at i (A = A' = A'')
+stays planted; the torso follows from A and the leg angles (``place_on_foot``). Feet are the sole
+points (below the ankle) of footprints (``floor_xy`` or the back-projected ``image_point``, shifted
+from the footprint reference point on the foot, ``footprint_foot_fraction``, to the sole point); the
+foot planted at i is, by continuity, the trailing foot of i + 1. Without footprints the leading and
+trailing feet come from the silhouette fit at the key frame (bottom-centre of the mask on the floor).
+Heading: ``0`` toward the image right, ``pi`` toward the left, from the footprint progression, else from
+the silhouette centroid motion. Height: at each key frame from the mask's top and bottom rows through the
+camera (feet row -> depth on the floor -> metres), divided by the model's head-top height of the key
+frame posture; the median of the recent estimates is used.
+
+Factors (RQI). After the hip, the knee factor maximising the mean RQI over subsampled recent frames is
+found by golden-section search; then the shoulder and elbow factors together by a bounded Nelder-Mead
+(default) -- see ``arm_search`` and ``tools/bench_fitting.py`` for the evaluation counts against
+coordinate-wise golden search and a grid. Online, the factors are refined at every new key frame using
+the bounded window of recent masks; already-released frames are not revisited.
+
+Per-frame mode (the baseline)
+-----------------------------
+Every frame independently: the 8 limb angles plus the torso x / z are optimised by a compass (pattern)
+search on the RQI, starting from the previous frame's solution (shifted with the silhouette), with no key
+frames and no motion model timing.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass, field, fields
+
+import numpy as np
+
+from gait_common.camera import CameraModel
+from gait_common.errors import ConfigError
+from gait_fitter.body import BodyShape
+from gait_fitter.kinematics import sole_offsets
+from gait_fitter.motion import MotionModel
+from gait_fitter.render import SilhouetteRenderer
+
+MODES = ('keyframe', 'per_frame')
+TIMING_BETWEEN = 'between_key_frames'
+TIMING_AFTER = 'after_last_key_frame'
+TIMING_BEFORE = 'before_first_key_frame'
+TIMING_PER_FRAME = 'per_frame'
+ARM_SEARCHES = ('nelder_mead', 'coordinate', 'grid')
+KAPPA_BLENDS = ('piecewise', 'linear')
+KAPPA_SOURCES = ('footprints', 'silhouette')
+
+#: Bounds of the limb angles in per-frame mode (rad), ANGLE_NAMES order.
+ANGLE_LO = np.array([-0.9, -0.9, 0.0, 0.0, -1.2, -1.2, 0.0, 0.0])
+ANGLE_HI = np.array([1.0, 1.0, 1.5, 1.5, 1.2, 1.2, 2.0, 2.0])
+_KAPPA_GRID = np.linspace(0.0, 3.0, 301)
+_GOLDEN = (math.sqrt(5.0) - 1.0) / 2.0
+
+
+# --------------------------------------------------------------------------------------------------
+# Configuration and data types
+# --------------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class FitterConfig:
+    """Parameters of :class:`GaitFitter` (validated on construction; ``ConfigError`` names the field)."""
+
+    mode: str = 'keyframe'
+    default_half_period_s: float = 0.55
+    hold_max_frames: int = 90
+    default_height_m: float = 1.70
+    min_person_px: int = 200
+    #: Before two key frames (and no half period from upstream), estimate it from the masks' feet spread.
+    estimate_half_period: bool = True
+    #: Motion model variant ('' = the default CGM2.3 adult curves), see ``MotionModel.variants()``.
+    motion_model: str = ''
+    #: Phase of the first key frame seen: 0.0 (right leg leading) or 0.5 (left leading).
+    first_key_frame_phase: float = 0.0
+    #: 'piecewise' (the paper: kappa_i from a quarter cycle before key frame i to halfway to i + 1) or 'linear'.
+    kappa_blend: str = 'piecewise'
+    #: 'footprints' (the paper; silhouette fallback until they arrive) or 'silhouette' (always the RQI fit).
+    kappa_source: str = 'footprints'
+    #: Depth of the walking line: 'silhouette' (feet row of the masks) or 'footprints' (their mean ground y).
+    depth_source: str = 'silhouette'
+    #: Percentile of the masks' bottom rows taken as the near foot's floor contact (silhouette depth).
+    feet_row_percentile: float = 90.0
+    #: Where the footprint point lies along the foot, 0 = heel .. 1 = toe (static points of the whole sole: 0.5).
+    footprint_foot_fraction: float = 0.5
+    knee_min: float = 0.5
+    knee_max: float = 1.6
+    shoulder_min: float = 0.0
+    shoulder_max: float = 2.5
+    elbow_min: float = 0.2
+    elbow_max: float = 2.0
+    #: Initial factors (used until the first search).
+    knee_init: float = 1.0
+    shoulder_init: float = 1.0
+    elbow_init: float = 1.0
+    #: Also tune the girth of the body (``BodyShape.from_height(width_scale=...)``) by RQI, before the knee
+    #: (not in the paper: its future work; real people in clothes are wider than the anthropometric model).
+    tune_width: bool = True
+    width_init: float = 1.0
+    width_min: float = 0.8
+    width_max: float = 1.6
+    #: Search for the knee / arm factors at all (False: keep the init values).
+    tune_factors: bool = True
+    #: Refine the factors at every new key frame (False: only at the first key frame).
+    refine_online: bool = True
+    #: Use every n-th eligible buffered frame in the factor search.
+    search_subsample: int = 2
+    #: At most this many (most recent) frames in the factor search.
+    search_max_frames: int = 16
+    #: Termination of the 1-D searches (factor units).
+    search_tol: float = 0.02
+    #: Shoulder + elbow search: 'nelder_mead' | 'coordinate' (golden per axis) | 'grid'.
+    arm_search: str = 'nelder_mead'
+    #: Evaluation budget of the 2-D arm search.
+    arm_max_evals: int = 40
+    #: Half width of the bracket around the current factors for later (online) refinements; 0 = full range.
+    refine_span: float = 0.35
+    #: Frames kept for refinement and key-frame measurement (bounded memory).
+    window_frames: int = 150
+    #: Key frames remembered (older ones are dropped).
+    key_frame_history: int = 16
+    #: Height estimates kept (median).
+    height_window: int = 9
+    #: Per-frame mode: RQI evaluation budget per frame and initial step of the angles (rad).
+    per_frame_max_evals: int = 400
+    per_frame_step_rad: float = 0.12
+    #: Refine each key frame's time by RQI within +- this (s); 0 disables (the paper uses the frame's stamp).
+    key_frame_time_range_s: float = 0.06
+    #: Frames within this fraction of the half period around a key frame are used for its time refinement.
+    key_frame_time_window: float = 0.4
+    #: Silhouette fit of kappa at a key frame: search range.
+    kappa_min: float = 0.2
+    kappa_max: float = 2.5
+
+    def __post_init__(self) -> None:
+        def bad(name: str, why: str) -> None:
+            msg = f'fitter {name} {why}, got {getattr(self, name)!r}'
+            raise ConfigError(msg)
+
+        if self.mode not in MODES:
+            bad('mode', f'must be one of {MODES}')
+        if self.arm_search not in ARM_SEARCHES:
+            bad('arm_search', f'must be one of {ARM_SEARCHES}')
+        if self.kappa_blend not in KAPPA_BLENDS:
+            bad('kappa_blend', f'must be one of {KAPPA_BLENDS}')
+        if self.kappa_source not in KAPPA_SOURCES:
+            bad('kappa_source', f'must be one of {KAPPA_SOURCES}')
+        if self.depth_source not in ('silhouette', 'footprints'):
+            bad('depth_source', "must be 'silhouette' or 'footprints'")
+        if not 0.0 <= self.feet_row_percentile <= 100.0:
+            bad('feet_row_percentile', 'must be in [0, 100]')
+        if self.first_key_frame_phase not in (0.0, 0.5):
+            bad('first_key_frame_phase', 'must be 0.0 or 0.5')
+        if self.motion_model and self.motion_model not in MotionModel.variants():
+            bad('motion_model', f'must be one of {MotionModel.variants()}')
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, (bool, str)):
+                continue
+            if isinstance(v, float) and not math.isfinite(v):
+                bad(f.name, 'must be finite')
+        positive = ('default_half_period_s', 'default_height_m', 'search_tol', 'per_frame_step_rad')
+        for name in positive:
+            if not getattr(self, name) > 0:
+                bad(name, 'must be > 0')
+        ints_ge = {'hold_max_frames': 0, 'min_person_px': 1, 'search_subsample': 1, 'search_max_frames': 1,
+                   'arm_max_evals': 3, 'window_frames': 2, 'key_frame_history': 2, 'height_window': 1,
+                   'per_frame_max_evals': 1}
+        for name, lo in ints_ge.items():
+            v = getattr(self, name)
+            if not isinstance(v, int) or v < lo:
+                bad(name, f'must be an integer >= {lo}')
+        if not 0.0 <= self.footprint_foot_fraction <= 1.0:
+            bad('footprint_foot_fraction', 'must be in [0, 1]')
+        if self.key_frame_time_range_s < 0:
+            bad('key_frame_time_range_s', 'must be >= 0')
+        if not 0 < self.key_frame_time_window <= 1:
+            bad('key_frame_time_window', 'must be in (0, 1]')
+        if self.refine_span < 0:
+            bad('refine_span', 'must be >= 0')
+        if self.default_height_m > 3.0:
+            bad('default_height_m', 'must be <= 3 m')
+        for lo, hi, init in (('knee_min', 'knee_max', 'knee_init'), ('shoulder_min', 'shoulder_max', 'shoulder_init'),
+                             ('elbow_min', 'elbow_max', 'elbow_init'), ('kappa_min', 'kappa_max', None),
+                             ('width_min', 'width_max', 'width_init')):
+            a, b = getattr(self, lo), getattr(self, hi)
+            if a < 0:
+                bad(lo, 'must be >= 0')
+            if not b > a:
+                bad(hi, f'must be > {lo}={a}')
+            if init is not None and not a <= getattr(self, init) <= b:
+                bad(init, f'must be in [{lo}, {hi}] = [{a}, {b}]')
+
+
+@dataclass(frozen=True)
+class KeyFrameInfo:
+    """A confirmed key frame (double support, trajectory valley)."""
+
+    frame_index: int
+    stamp_ns: int
+
+
+@dataclass(frozen=True)
+class FootprintInfo:
+    """A confirmed footprint (static points clustered around a trajectory peak)."""
+
+    peak_frame_index: int
+    stamp_ns: int
+    image_point: tuple[float, float]
+    first_frame_index: int
+    last_frame_index: int
+    floor_xy: tuple[float, float] | None = None
+
+
+@dataclass(frozen=True)
+class CycleInfo:
+    """What the key-frame stage knew after a frame: most recent key frames / footprints, oldest first."""
+
+    key_frames: tuple[KeyFrameInfo, ...] = ()
+    footprints: tuple[FootprintInfo, ...] = ()
+    half_period_s: float | None = None
+
+
+@dataclass(frozen=True)
+class FitInput:
+    """One frame for :meth:`GaitFitter.step`."""
+
+    frame_index: int
+    stamp_ns: int
+    mask: np.ndarray | None
+    cycle: CycleInfo = field(default_factory=CycleInfo)
+    status: str = 'ok'
+    detail: str = ''
+
+
+@dataclass
+class FitResult:
+    """Outcome of one frame (see the module docstring)."""
+
+    frame_index: int
+    stamp_ns: int
+    fitted: bool
+    reason: str
+    detail: str = ''
+    timing: str = ''
+    pose: np.ndarray | None = None
+    model_mask: np.ndarray | None = None
+    rqi: float = math.nan
+    phase: float = math.nan
+    kappa: float = math.nan
+    knee_scale: float = math.nan
+    shoulder_scale: float = math.nan
+    elbow_scale: float = math.nan
+    prev_key_frame_index: int = -1
+    next_key_frame_index: int = -1
+    person_height_m: float = math.nan
+
+
+# --------------------------------------------------------------------------------------------------
+# Small numeric helpers
+# --------------------------------------------------------------------------------------------------
+def golden_max(f, lo: float, hi: float, tol: float) -> tuple[float, float, int]:
+    """Maximise a unimodal ``f`` on ``[lo, hi]`` by golden-section search.
+
+    Returns ``(x_best, f_best, evaluations)``; the best evaluated point (ends excluded) is returned.
+    """
+    a, b = float(lo), float(hi)
+    c = b - _GOLDEN * (b - a)
+    d = a + _GOLDEN * (b - a)
+    fc, fd = f(c), f(d)
+    n = 2
+    best = (c, fc) if fc >= fd else (d, fd)
+    while b - a > tol:
+        if fc >= fd:
+            b, d, fd = d, c, fc
+            c = b - _GOLDEN * (b - a)
+            fc = f(c)
+            n += 1
+            if fc > best[1]:
+                best = (c, fc)
+        else:
+            a, c, fc = c, d, fd
+            d = a + _GOLDEN * (b - a)
+            fd = f(d)
+            n += 1
+            if fd > best[1]:
+                best = (d, fd)
+    return best[0], best[1], n
+
+
+def nelder_mead_max(f, x0: np.ndarray, step: np.ndarray, lo: np.ndarray, hi: np.ndarray, *,
+                    max_evals: int, xtol: float) -> tuple[np.ndarray, float, int]:
+    """Maximise ``f`` with a bounded (clipped) Nelder-Mead simplex; returns ``(x, f, evaluations)``."""
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    x0 = np.clip(np.asarray(x0, float), lo, hi)
+    n = x0.size
+    simplex = [x0]
+    for i in range(n):
+        x = x0.copy()
+        x[i] = x[i] + step[i] if x[i] + step[i] <= hi[i] else x[i] - step[i]
+        simplex.append(np.clip(x, lo, hi))
+    vals = [f(x) for x in simplex]
+    evals = n + 1
+    while evals < max_evals:
+        order = np.argsort(vals)[::-1]  # best first
+        simplex = [simplex[i] for i in order]
+        vals = [vals[i] for i in order]
+        if max(np.max(np.abs(s - simplex[0])) for s in simplex[1:]) < xtol:
+            break
+        centroid = np.mean(simplex[:-1], axis=0)
+        worst = simplex[-1]
+        xr = np.clip(centroid + (centroid - worst), lo, hi)
+        fr = f(xr)
+        evals += 1
+        if fr > vals[0]:
+            xe = np.clip(centroid + 2.0 * (centroid - worst), lo, hi)
+            fe = f(xe)
+            evals += 1
+            simplex[-1], vals[-1] = (xe, fe) if fe > fr else (xr, fr)
+        elif fr > vals[-2]:
+            simplex[-1], vals[-1] = xr, fr
+        else:
+            xc = np.clip(centroid + 0.5 * (worst - centroid), lo, hi) if fr <= vals[-1] else \
+                np.clip(centroid + 0.5 * (xr - centroid), lo, hi)
+            fc = f(xc)
+            evals += 1
+            if fc > max(fr, vals[-1]):
+                simplex[-1], vals[-1] = xc, fc
+            else:  # shrink toward the best
+                for i in range(1, n + 1):
+                    simplex[i] = simplex[0] + 0.5 * (simplex[i] - simplex[0])
+                    vals[i] = f(simplex[i])
+                    evals += 1
+    i = int(np.argmax(vals))
+    return simplex[i], float(vals[i]), evals
+
+
+def _finite(v: float) -> float:
+    return v if math.isfinite(v) else 0.0
+
+
+def _mask_stats(mask: np.ndarray) -> dict | None:
+    rows = np.flatnonzero(mask.any(axis=1))
+    if rows.size == 0:
+        return None
+    cols = np.flatnonzero(mask.any(axis=0))
+    y0, y1, x0, x1 = int(rows[0]), int(rows[-1]), int(cols[0]), int(cols[-1])
+    crop = np.ascontiguousarray(mask[y0:y1 + 1, x0:x1 + 1])
+    ys, xs = np.nonzero(crop)
+    h = y1 - y0 + 1
+    # feet: the lowest 8 % of the silhouette; head: the top 3 %
+    low = ys >= h - max(2, round(0.08 * h))
+    top = ys <= max(1, round(0.03 * h))
+    return {
+        'roi': (x0, y0, x1 - x0 + 1, h), 'crop': crop, 'area': int(ys.size),
+        'cx': float(xs.mean() + x0 + 0.5), 'cy': float(ys.mean() + y0 + 0.5),
+        'bottom_v': float(y1 + 1), 'top_v': float(y0),
+        'feet_u': float(0.5 * (xs[low].min() + xs[low].max() + 1) + x0),
+        'feet_lo_u': float(xs[low].min() + x0), 'feet_hi_u': float(xs[low].max() + 1 + x0),
+        'head_u': float(xs[top].mean() + x0 + 0.5),
+    }
+
+
+@dataclass
+class _Frame:
+    index: int
+    stamp: int
+    shape: tuple[int, int] | None = None
+    stats: dict | None = None
+    reason: str = ''
+    detail: str = ''
+
+    @property
+    def valid(self) -> bool:
+        return self.stats is not None and not self.reason
+
+
+@dataclass
+class _KeyFrame:
+    index: int
+    stamp: int
+    half: int  # half cycles since the first key frame seen
+    phase: float
+    lead_side: str
+    step_m: float = math.nan
+    lead_xy: np.ndarray | None = None
+    trail_xy: np.ndarray | None = None
+    source: str = 'none'
+    height_m: float = math.nan
+    #: Time of the key instant (ns): the stamp, or the stamp refined by RQI (``refine_key_frame_time``).
+    t: int = 0
+    time_refined: bool = False
+
+    def __post_init__(self) -> None:
+        self.t = self.t or self.stamp
+
+
+# --------------------------------------------------------------------------------------------------
+# The fitter
+# --------------------------------------------------------------------------------------------------
+class GaitFitter:
+    """Key-frame (paper) or per-frame fitting of the 12-DOF body to a stream of silhouettes."""
+
+    def __init__(self, config: FitterConfig | None = None, camera: CameraModel | None = None) -> None:
+        self.config = config or FitterConfig()
+        self.model = MotionModel.load(self.config.motion_model or None)
+        self._explicit_camera = camera
+        self.camera: CameraModel | None = camera
+        #: Evaluation counters (RQI evaluations of each search, renders, searches run).
+        self.stats: dict[str, int] = {}
+        self.reset()
+
+    # -- public API ------------------------------------------------------------------------------
+    def set_camera(self, camera: CameraModel) -> None:
+        """Use ``camera`` from now on (positions derived from the old camera are recomputed lazily)."""
+        self._explicit_camera = camera
+        if self.camera is not None and camera.width == self.camera.width and camera.height == self.camera.height \
+                and np.allclose(camera.K, self.camera.K) and camera.height_m == self.camera.height_m \
+                and camera.pitch_rad == self.camera.pitch_rad:
+            return
+        self.camera = camera
+        self._renderer = None
+        for kf in self._kfs:
+            kf.lead_xy = kf.trail_xy = None
+            kf.source = 'none'
+        self._kf_dirty = True
+
+    def reset(self) -> None:
+        """Forget everything seen (the configuration and an explicitly set camera are kept)."""
+        c = self.config
+        self.camera = self._explicit_camera
+        self._renderer: SilhouetteRenderer | None = None
+        self._body: BodyShape | None = None
+        self._body_key: tuple[float, float] | None = None
+        self._renderers: dict[tuple, SilhouetteRenderer] = {}
+        self._width = c.width_init
+        self._height = c.default_height_m
+        self._window: deque[_Frame] = deque(maxlen=c.window_frames)
+        self._held: deque[_Frame] = deque()
+        self._kfs: list[_KeyFrame] = []
+        self._fps: dict[int, FootprintInfo] = {}
+        self._half_period = c.default_half_period_s
+        self._cycle_half_period: float | None = None
+        self._knee, self._shoulder, self._elbow = c.knee_init, c.shoulder_init, c.elbow_init
+        self._searched = False
+        self._kf_dirty = False
+        self._kappa_tables: dict[tuple[float, float], np.ndarray] = {}
+        self._last_index: int | None = None
+        self._pf_state: np.ndarray | None = None
+        self._pf_frame: _Frame | None = None
+        self._pf_yaw = 0.0
+        self._version = 0
+        self._memos: dict[str, tuple] = {}
+        self._new_kf = False
+        self.stats = {'knee_evals': 0, 'arm_evals': 0, 'kappa_evals': 0, 'searches': 0, 'per_frame_evals': 0, 'time_evals': 0, 'width_evals': 0,
+                      'renders': 0}
+
+    def step(self, inp: FitInput) -> list[FitResult]:
+        """Process one frame; returns the results released now (in frame order)."""
+        fr = self._admit(inp)
+        out: list[FitResult] = []
+        if self.config.mode == 'per_frame':
+            out.append(self._fit_per_frame(fr) if fr.valid else self._skip(fr))
+            return out
+        self._update_cycle(inp.cycle)
+        if fr.valid:
+            self._window.append(fr)
+            self._version += 1
+            if self.config.key_frame_time_range_s > 0 and any(
+                    not k.time_refined and fr.stamp >= k.stamp + self.config.key_frame_time_window * self._half_period
+                    * 1e9 for k in self._kfs[-3:]):
+                self._kf_dirty = True
+        if not self._kfs:
+            self._held.append(fr)
+            while self._held and (not self._held[0].valid or len(self._held) > self.config.hold_max_frames):
+                h = self._held.popleft()
+                if h.valid:
+                    out.append(self._skip(h, 'no_gait_cycle',
+                                          f'no key frame within hold_max_frames={self.config.hold_max_frames}'))
+                else:
+                    out.append(self._skip(h))
+            return out
+        self._prepare()
+        while self._held:
+            out.append(self._fit_keyframe(self._held.popleft()))
+        out.append(self._fit_keyframe(fr))
+        return out
+
+    def flush(self) -> list[FitResult]:
+        """End of stream: release every held frame."""
+        out: list[FitResult] = []
+        while self._held:
+            h = self._held.popleft()
+            if self._kfs:
+                self._prepare()
+                out.append(self._fit_keyframe(h))
+            elif h.valid:
+                out.append(self._skip(h, 'no_gait_cycle', 'end of stream before the first key frame'))
+            else:
+                out.append(self._skip(h))
+        return out
+
+    def refit(self) -> dict[str, float]:
+        """Re-run the factor search over the whole buffered window now (offline use); returns the factors."""
+        if self._kfs:
+            self._prepare()
+            self._search_factors(full=True)
+        return {'knee_scale': self._knee, 'shoulder_scale': self._shoulder, 'elbow_scale': self._elbow}
+
+    @property
+    def factors(self) -> tuple[float, float, float]:
+        """Current (knee, shoulder, elbow) factors."""
+        return self._knee, self._shoulder, self._elbow
+
+    @property
+    def person_height_m(self) -> float:
+        return self._height
+
+    def key_frame_kappas(self) -> list[tuple[int, float, str]]:
+        """``(frame_index, kappa, source)`` of the remembered key frames (current knee factor)."""
+        return [(k.index, self._kappa_of(k, self._knee), k.source) for k in self._kfs]
+
+    # -- admission ---------------------------------------------------------------------------------
+    def _admit(self, inp: FitInput) -> _Frame:
+        fr = _Frame(int(inp.frame_index), int(inp.stamp_ns))
+        if inp.status != 'ok':
+            fr.reason, fr.detail = inp.status or 'error', inp.detail
+            return fr
+        if inp.mask is None:
+            fr.reason, fr.detail = 'no_mask', inp.detail or 'no mask for this frame'
+            return fr
+        mask = np.asarray(inp.mask)
+        if mask.ndim != 2 or mask.size == 0:
+            fr.reason, fr.detail = 'bad_mask', f'mask must be a non-empty 2-D array, got shape {mask.shape}'
+            return fr
+        mask = mask.astype(bool, copy=False)
+        h, w = mask.shape
+        if self.camera is None or (self._explicit_camera is None and (self.camera.width, self.camera.height) != (w, h)):
+            self.camera = CameraModel.default(w, h)
+            self._renderer = None
+        elif (self.camera.width, self.camera.height) != (w, h):
+            fr.reason = 'bad_mask'
+            fr.detail = f'mask is {w}x{h} but the camera is {self.camera.width}x{self.camera.height}'
+            return fr
+        fr.shape = (h, w)
+        area = int(np.count_nonzero(mask))
+        if area < self.config.min_person_px:
+            fr.reason, fr.detail = 'no_person', f'mask has {area} px < min_person_px={self.config.min_person_px}'
+            return fr
+        fr.stats = _mask_stats(mask)
+        return fr
+
+    def _skip(self, fr: _Frame, reason: str | None = None, detail: str | None = None) -> FitResult:
+        return FitResult(fr.index, fr.stamp, False, reason or fr.reason, detail if detail is not None else fr.detail)
+
+    # -- body / renderer -----------------------------------------------------------------------------
+    @property
+    def body(self) -> BodyShape:
+        key = (self._height, self._width)
+        if self._body is None or self._body_key != key:
+            self._body = BodyShape.from_height(self._height, width_scale=self._width)
+            self._body_key = key
+            self._renderer = None
+        return self._body
+
+    @property
+    def renderer(self) -> SilhouetteRenderer:
+        body = self.body
+        if self._renderer is None:
+            key = (self._body_key, id(self.camera))
+            r = self._renderers.get(key)
+            if r is None:
+                if len(self._renderers) > 32:
+                    self._renderers.clear()
+                r = SilhouetteRenderer(body, self.camera)
+                self._renderers[key] = r
+            self._renderer = r
+        return self._renderer
+
+    def _rqi(self, fr: _Frame, pose: np.ndarray) -> float:
+        """RQI of ``pose`` against the frame's silhouette, rendered in the union of both boxes only."""
+        r = self.renderer
+        self.stats['renders'] += 1
+        x0, y0, w, h = fr.stats['roi']
+        bx, by, bw, bh = r.bbox(pose, margin_px=1)
+        H, W = fr.shape
+        ux0, uy0 = max(0, min(x0, bx)), max(0, min(y0, by))
+        ux1, uy1 = min(W, max(x0 + w, bx + bw)), min(H, max(y0 + h, by + bh))
+        if ux1 <= ux0 or uy1 <= uy0:
+            return 0.0
+        m = r.render(pose, roi=(ux0, uy0, ux1 - ux0, uy1 - uy0))
+        s = np.zeros_like(m)
+        s[y0 - uy0:y0 - uy0 + h, x0 - ux0:x0 - ux0 + w] = fr.stats['crop']
+        inter = np.count_nonzero(m & s)
+        union = np.count_nonzero(m) + fr.stats['area'] - inter
+        return inter / union if union else 0.0
+
+    # -- cycle bookkeeping ---------------------------------------------------------------------------
+    def _update_cycle(self, cycle: CycleInfo) -> None:
+        if cycle.half_period_s is not None and math.isfinite(cycle.half_period_s) and cycle.half_period_s > 0:
+            self._cycle_half_period = float(cycle.half_period_s)
+        for fp in cycle.footprints:
+            if fp.peak_frame_index not in self._fps:
+                self._fps[fp.peak_frame_index] = fp
+                self._kf_dirty = True
+        if len(self._fps) > 2 * self.config.key_frame_history:
+            for k in sorted(self._fps)[:len(self._fps) - 2 * self.config.key_frame_history]:
+                del self._fps[k]
+        last = self._kfs[-1].stamp if self._kfs else None
+        for kf in sorted(cycle.key_frames, key=lambda k: k.stamp_ns):
+            if last is not None and kf.stamp_ns <= last:
+                continue
+            if self._kfs:
+                prev = self._kfs[-1]
+                hp = self._current_half_period()
+                n = max(1, round((kf.stamp_ns - prev.stamp) * 1e-9 / hp))
+                half = prev.half + n
+            else:
+                half = 0
+            phase = (self.config.first_key_frame_phase + 0.5 * half) % 1.0
+            self._kfs.append(_KeyFrame(int(kf.frame_index), int(kf.stamp_ns), half, phase,
+                                       'r' if phase < 0.25 else 'l'))
+            last = kf.stamp_ns
+            self._kf_dirty = True
+            self._new_kf = True
+        if len(self._kfs) > self.config.key_frame_history:
+            del self._kfs[:len(self._kfs) - self.config.key_frame_history]
+
+    def _current_half_period(self) -> float:
+        """Half period: the key-frame stage's, else from our key frames, else from the silhouettes, else default."""
+        if self._cycle_half_period is not None:
+            return self._cycle_half_period
+        if len(self._kfs) >= 2:
+            d = [(b.stamp - a.stamp) * 1e-9 / (b.half - a.half)
+                 for a, b in zip(self._kfs[:-1], self._kfs[1:], strict=True)]
+            return float(np.median(d[-4:]))
+        if self.config.estimate_half_period:
+            hp = self._silhouette_half_period()
+            if hp is not None:
+                return hp
+        return self.config.default_half_period_s
+
+    def _silhouette_half_period(self) -> float | None:
+        """Half period from the buffered masks: autocorrelation of the feet-region width / height.
+
+        The feet spread peaks at every double support, so the signal repeats every half cycle. Frames are
+        resampled on a regular grid by stamp (dropped frames are interpolated); the lag of the highest
+        autocorrelation peak in 0.3..0.8 s is refined by a parabola. None if the peak is weak (< 0.3).
+        """
+        fr = [f for f in self._window if f.valid][-75:]
+        if len(fr) < 12:
+            return None
+        t = np.array([f.stamp for f in fr], float) * 1e-9
+        x = np.array([(f.stats['feet_hi_u'] - f.stats['feet_lo_u']) / f.stats['roi'][3] for f in fr])
+        dt = float(np.median(np.diff(t)))
+        if not dt > 0:
+            return None
+        lo, hi = max(1, int(math.ceil(0.3 / dt))), int(math.floor(0.8 / dt))
+        grid = np.arange(t[0], t[-1] + 1e-9, dt)
+        if grid.size < lo + 4 or hi <= lo:
+            return None
+        y = np.interp(grid, t, x)
+        y = y - y.mean()
+        den = float(np.dot(y, y))
+        if den <= 0:
+            return None
+        hi = min(hi, grid.size - 4)
+        if hi <= lo:
+            return None
+        ac = np.array([np.dot(y[:-k], y[k:]) / den * grid.size / (grid.size - k) for k in range(1, hi + 2)])
+        k = lo + int(np.argmax(ac[lo - 1:hi]))
+        if ac[k - 1] < 0.3:
+            return None
+        if 1 < k < ac.size:
+            a, b, c = ac[k - 2], ac[k - 1], ac[k]
+            denom = a - 2 * b + c
+            k = k + (0.5 * (a - c) / denom if denom < 0 else 0.0)
+        return float(k * dt)
+
+    def _yaw_uncached(self) -> float:
+        pts = [self._fp_floor(fp) for _, fp in sorted(self._fps.items())]
+        pts = [p for p in pts if p is not None]
+        if len(pts) >= 2:
+            dx = pts[-1][0] - pts[0][0]
+            if abs(dx) > 1e-3:
+                return 0.0 if dx > 0 else math.pi
+        valid = [f for f in self._window if f.valid]
+        if len(valid) >= 2:
+            du = valid[-1].stats['cx'] - valid[0].stats['cx']
+            if abs(du) > 2.0:
+                return 0.0 if du > 0 else math.pi
+        if self._pf_state is not None:
+            return float(self._pf_yaw)
+        return 0.0
+
+    def _memo(self, name: str, fn):
+        key = (self._version, len(self._fps), self._height, id(self.camera))
+        hit = self._memos.get(name)
+        if hit is not None and hit[0] == key:
+            return hit[1]
+        v = fn()
+        self._memos[name] = (key, v)
+        return v
+
+    def _line_y(self) -> float | None:
+        return self._memo('line', self._line_y_uncached)
+
+    def _yaw(self) -> float:
+        return self._memo('yaw', self._yaw_uncached)
+
+    def _line_y_uncached(self) -> float | None:
+        """Depth (ground y) of the walker's mid-sagittal plane (lateral walk: constant).
+
+        ``depth_source='silhouette'``: the near foot's floor contact, i.e. a high percentile of the mask's
+        bottom row over the buffered frames, back-projected on the floor, plus half the hip width.
+        ``'footprints'``: the mean ground y of an even number of recent footprints (left/right cancel).
+        Each falls back to the other.
+        """
+        if self.config.depth_source == 'footprints':
+            return self._footprint_line_y() or self._silhouette_line_y()
+        return self._silhouette_line_y() or self._footprint_line_y()
+
+    def _footprint_line_y(self) -> float | None:
+        pts = [self._fp_floor(fp) for _, fp in sorted(self._fps.items())]
+        pts = [p for p in pts if p is not None][-6:]
+        if len(pts) >= 2:
+            pts = pts[len(pts) % 2:]
+            return float(np.mean([p[1] for p in pts]))
+        return None
+
+    def _silhouette_line_y(self) -> float | None:
+        valid = [f for f in self._window if f.valid]
+        if not valid or self.camera is None:
+            return None
+        v = float(np.percentile([f.stats['bottom_v'] for f in valid], self.config.feet_row_percentile))
+        u = float(np.median([f.stats['feet_u'] for f in valid]))
+        foot = self.camera.floor_point(np.array([u, v]))
+        if not np.all(np.isfinite(foot)):
+            return None
+        return float(foot[1] + self.body.hip_width_m / 2)
+
+    def _fp_floor(self, fp: FootprintInfo) -> np.ndarray | None:
+        if fp.floor_xy is not None and all(math.isfinite(v) for v in fp.floor_xy):
+            return np.asarray(fp.floor_xy, float)
+        if self.camera is None:
+            return None
+        p = self.camera.floor_point(np.asarray(fp.image_point, float))
+        return p[:2] if np.all(np.isfinite(p)) else None
+
+    def _fp_sole(self, fp: FootprintInfo, yaw: float) -> np.ndarray | None:
+        """Sole point (below the ankle) of the foot of footprint ``fp``."""
+        p = self._fp_floor(fp)
+        if p is None:
+            return None
+        b = self.body
+        off = self.config.footprint_foot_fraction * b.foot_length_m - b.heel_m
+        return p - off * np.array([math.cos(yaw), math.sin(yaw)])
+
+    # -- key-frame preparation -------------------------------------------------------------------------
+    def _prepare(self) -> None:
+        """Bring the key-frame records (height, feet, step) and the factors up to date."""
+        if not self._kf_dirty:
+            return
+        self._kf_dirty = False
+        new_kf = getattr(self, '_new_kf', False)
+        self._new_kf = False
+        self._half_period = self._current_half_period()
+        yaw = self._yaw()
+        for _ in range(2):  # height <-> key-frame posture
+            self._update_height()
+            for i, kf in enumerate(self._kfs):
+                self._key_frame_feet(i, kf, yaw)
+        self._refine_times(redo=False)
+        if self.config.tune_factors and (new_kf or not self._searched) and \
+                (self.config.refine_online or not self._searched):
+            first = not self._searched
+            self._search_factors(full=first)
+            if first:
+                self._refine_times(redo=True)
+
+    def _refine_times(self, *, redo: bool) -> None:
+        """Sub-frame key instants: shift each key frame's time to maximise the RQI of the frames around it.
+
+        Key frames come as whole frames (the valley frame), up to half a frame or more from the true double
+        support; with a planted foot a phase error moves the whole body, so it matters at low frame rates.
+        Golden-section over +-``key_frame_time_range_s`` on the frames within ``key_frame_time_window`` half periods.
+        """
+        c = self.config
+        if c.key_frame_time_range_s <= 0:
+            return
+        latest = self._window[-1].stamp if self._window else 0
+        for kf in self._kfs:
+            if kf.time_refined and not redo:
+                continue
+            complete = latest >= kf.stamp + c.key_frame_time_window * self._half_period * 1e9
+            if not complete and not redo:
+                continue  # wait for the frames after it
+            near = self._near_frames(kf)
+            if not near:
+                continue
+
+            def f_t(d: float, kf: _KeyFrame = kf, near: list[_Frame] = near) -> float:
+                kf.t = kf.stamp + int(round(d * 1e9))
+                self.stats['time_evals'] += 1
+                return float(np.mean([self._rqi(f, self._pose_at(self._timing(f.stamp), f, self._knee, self._shoulder,
+                                                                  self._elbow)[0]) for f in near]))
+
+            r = c.key_frame_time_range_s
+            d, _, _ = golden_max(f_t, -r, r, r / 20)
+            kf.t = kf.stamp + int(round(d * 1e9))
+            kf.time_refined = complete
+
+    def _window_frame(self, index: int) -> _Frame | None:
+        for f in reversed(self._window):
+            if f.index == index:
+                return f
+            if f.index < index:
+                return None
+        return None
+
+    def _kf_pose_angles(self, kf: _KeyFrame, kappa: float, knee: float) -> np.ndarray:
+        return self.model.angles(kf.phase, hip_scale=kappa, knee_scale=knee, shoulder_scale=self._shoulder,
+                                 elbow_scale=self._elbow)
+
+    def _update_height(self) -> None:
+        """Person height: median over the key frames of the mask height at the walking-line depth."""
+        line = self._line_y()
+        for kf in self._kfs:
+            fr = self._window_frame(kf.index)
+            if fr is not None and line is not None:
+                kf.height_m = self._measure_height(fr, kf, line)
+        hs = [k.height_m for k in self._kfs if math.isfinite(k.height_m)][-self.config.height_window:]
+        if hs:
+            self._height = float(np.median(hs))
+
+    def _measure_height(self, fr: _Frame, kf: _KeyFrame, depth_root: float) -> float:
+        """Standing height from the key-frame mask: head-top row at the walker's depth -> metres."""
+        cam = self.camera
+        st = fr.stats
+        H = self._height
+        kappa = self._kappa_of(kf, self._knee) if math.isfinite(kf.step_m) else 1.0
+        for _ in range(3):
+            b = BodyShape.from_height(H)
+            a = self._kf_pose_angles(kf, kappa, self._knee)
+            off = sole_offsets(a, b)
+            root_z = -float(off[:, 2].min())  # lowest foot on the floor
+            ratio = (root_z + b.torso_length_m + b.neck_m + b.head_m) / H
+            top = cam.plane_point(np.array([st['head_u'], st['top_v']]), depth_root)
+            if not np.all(np.isfinite(top)) or top[2] <= 0:
+                return math.nan
+            H_new = float(top[2]) / ratio
+            if not 0.5 < H_new < 2.6:
+                return math.nan
+            if abs(H_new - H) < 1e-4:
+                break
+            H = H_new
+        return H_new
+
+    def _kappa_table(self, knee: float) -> np.ndarray:
+        key = (round(self.body.height_m, 6), round(knee, 6))
+        t = self._kappa_tables.get(key)
+        if t is None:
+            if len(self._kappa_tables) > 256:
+                self._kappa_tables.clear()
+            a = self.model.angles(np.zeros(_KAPPA_GRID.size), hip_scale=_KAPPA_GRID, knee_scale=knee)
+            off = sole_offsets(a, self.body)
+            t = off[:, 1, 0] - off[:, 0, 0]  # right sole ahead of the left at phase 0
+            t = np.maximum.accumulate(t)
+            self._kappa_tables[key] = t
+        return t
+
+    def _kappa_for_step(self, step_m: float, knee: float) -> float:
+        t = self._kappa_table(knee)
+        return float(np.interp(step_m, t, _KAPPA_GRID))
+
+    def _step_for_kappa(self, kappa: float, knee: float) -> float:
+        return float(np.interp(kappa, _KAPPA_GRID, self._kappa_table(knee)))
+
+    def _kappa_of(self, kf: _KeyFrame, knee: float) -> float:
+        if math.isfinite(kf.step_m):
+            return self._kappa_for_step(kf.step_m, knee)
+        return 1.0
+
+    def _kf_footprints(self, i: int, kf: _KeyFrame) -> tuple[FootprintInfo | None, FootprintInfo | None]:
+        hp = self._half_period * 1e9
+        prev_t = self._kfs[i - 1].stamp if i > 0 else kf.stamp - 1.5 * hp
+        next_t = self._kfs[i + 1].stamp if i + 1 < len(self._kfs) else kf.stamp + 1.5 * hp
+        trail = lead = None
+        for fp in sorted(self._fps.values(), key=lambda f: f.stamp_ns):
+            if prev_t < fp.stamp_ns < kf.stamp:
+                trail = fp
+            elif kf.stamp < fp.stamp_ns < next_t and lead is None:
+                lead = fp
+        return trail, lead
+
+    def _key_frame_feet(self, i: int, kf: _KeyFrame, yaw: float) -> None:
+        """Leading / trailing sole points and step length of key frame ``kf`` (footprints or silhouette)."""
+        if kf.source == 'footprints':
+            return
+        u = np.array([math.cos(yaw), math.sin(yaw)])
+        trail_fp, lead_fp = self._kf_footprints(i, kf)
+        trail = self._fp_sole(trail_fp, yaw) if trail_fp is not None else None
+        lead = self._fp_sole(lead_fp, yaw) if lead_fp is not None else None
+        prev = self._kfs[i - 1] if i > 0 else None
+        if trail is None and prev is not None and prev.lead_xy is not None and kf.half - prev.half == 1:
+            trail = prev.lead_xy  # pivot foot continuity: planted at i - 1, trailing at i
+        if self.config.kappa_source == 'footprints' and trail is not None and lead is not None:
+            step = float(np.dot(lead - trail, u))
+            if step > 0.05:
+                kf.step_m, kf.lead_xy, kf.trail_xy = step, lead, trail
+                kf.source = 'footprints'
+                return
+        if kf.source == 'silhouette' and not (trail is not None and kf.trail_xy is None):
+            return
+        fr = self._window_frame(kf.index)
+        if fr is None:
+            if prev is not None and prev.lead_xy is not None and math.isfinite(prev.step_m):
+                k = kf.half - prev.half
+                kf.step_m = prev.step_m
+                kf.trail_xy = trail if trail is not None else prev.lead_xy + (k - 1) * prev.step_m * u
+                kf.lead_xy = kf.trail_xy + kf.step_m * u
+                kf.source = 'predicted'
+            return
+        self._fit_kf_silhouette(fr, kf, yaw, trail)
+
+    def _kf_pose(self, kf: _KeyFrame, kappa: float, yaw: float, trail: np.ndarray | None, x_mid: float,
+                 depth_root: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Key-frame pose for ``kappa``: trailing foot at ``trail`` (or feet centred on ``x_mid``)."""
+        b = self.body
+        a = self._kf_pose_angles(kf, kappa, self._knee)
+        off = sole_offsets(a, b)  # (2, 3) l, r in the torso frame
+        c, s = math.cos(yaw), math.sin(yaw)
+        R = np.array([[c, -s], [s, c]])
+        w = off[:, :2] @ R.T  # ground-frame offsets of l, r soles
+        li, ti = (1, 0) if kf.lead_side == 'r' else (0, 1)
+        if trail is not None:
+            root_xy = trail - w[ti]
+            root_z = -float(off[:, 2].min())
+        else:
+            root_xy = np.array([x_mid, depth_root]) - 0.5 * (w[0] + w[1]) * np.array([1.0, 0.0])
+            root_xy[1] = depth_root
+            root_z = -float(off[:, 2].min())
+        pose = np.concatenate([[root_xy[0], root_xy[1], root_z, yaw], a])
+        return pose, root_xy + w[li], root_xy + w[ti]
+
+    def _fit_kf_silhouette(self, fr: _Frame, kf: _KeyFrame, yaw: float, trail: np.ndarray | None) -> None:
+        """Step of key frame ``kf`` from its silhouette: the kappa that maximises the RQI."""
+        cam, b, st = self.camera, self.body, fr.stats
+        foot = cam.floor_point(np.array([st['feet_u'], st['bottom_v']]))
+        if not np.all(np.isfinite(foot)):
+            return
+        line = self._line_y()
+        depth_root = float(foot[1] + b.hip_width_m / 2) if line is None else line
+        if trail is not None and abs(trail[1] - (depth_root - b.hip_width_m / 2)) > 0.5:
+            trail = None  # footprint inconsistent with the silhouette
+        lo, hi = self.config.kappa_min, self.config.kappa_max
+        tol = self.config.search_tol
+        # initial guess from the extent of the feet region: trailing heel .. leading toe
+        ends = cam.plane_point(np.array([[st['feet_lo_u'], st['bottom_v']], [st['feet_hi_u'], st['bottom_v']]]),
+                               depth_root - b.hip_width_m / 2)
+        fwd = math.cos(yaw)
+        toe_minus_heel = b.foot_length_m - 2 * b.heel_m
+        x_mid = float(0.5 * (ends[0, 0] + ends[1, 0]) - 0.5 * toe_minus_heel * fwd)
+        step0 = float(abs(ends[1, 0] - ends[0, 0]) - b.foot_length_m)
+        k0 = float(np.clip(self._kappa_for_step(max(step0, 0.0), self._knee), lo, hi)) if np.all(np.isfinite(ends)) \
+            else 1.0
+        if not math.isfinite(x_mid):
+            x_mid = float(foot[0])
+
+        def f_kappa(k: float) -> float:
+            self.stats['kappa_evals'] += 1
+            return self._rqi(fr, self._kf_pose(kf, k, yaw, trail, x_mid, depth_root)[0])
+
+        if trail is not None:
+            kappa, _, _ = golden_max(f_kappa, lo, hi, tol)
+        else:  # kappa and the horizontal position together
+            def f2(x: np.ndarray) -> float:
+                self.stats['kappa_evals'] += 1
+                return self._rqi(fr, self._kf_pose(kf, float(x[0]), yaw, None, float(x[1]), depth_root)[0])
+
+            x, _, _ = nelder_mead_max(f2, np.array([k0, x_mid]), np.array([0.15, 0.04]),
+                                      np.array([lo, x_mid - 0.25]), np.array([hi, x_mid + 0.25]),
+                                      max_evals=60, xtol=0.004)
+            kappa, x_mid = float(x[0]), float(x[1])
+        _, lead_xy, trail_xy = self._kf_pose(kf, kappa, yaw, trail, x_mid, depth_root)
+        kf.step_m = self._step_for_kappa(kappa, self._knee)
+        kf.lead_xy, kf.trail_xy = lead_xy, trail_xy
+        kf.source = 'silhouette'
+        c = self.config
+        near = self._near_frames(kf)
+        if c.key_frame_time_range_s <= 0 or len(near) < 2:
+            return
+        # joint refinement over the frames around the key frame: kappa, time (and position if unanchored)
+        u = np.array([math.cos(yaw), math.sin(yaw)])
+        r = c.key_frame_time_range_s
+        mid = 0.5 * (lead_xy + trail_xy)
+
+        def apply(x: np.ndarray) -> None:
+            step = self._step_for_kappa(float(x[0]), self._knee)
+            kf.step_m = step
+            kf.t = kf.stamp + int(round(float(x[1]) * 1e9))
+            if trail is not None:
+                kf.trail_xy, kf.lead_xy = trail, trail + step * u
+            else:
+                m = mid + float(x[2]) * u
+                kf.trail_xy, kf.lead_xy = m - 0.5 * step * u, m + 0.5 * step * u
+
+        def f3(x: np.ndarray) -> float:
+            apply(x)
+            self.stats['kappa_evals'] += 1
+            return float(np.mean([self._rqi(f, self._pose_at(self._timing(f.stamp), f, self._knee, self._shoulder,
+                                                              self._elbow)[0]) for f in near]))
+
+        if trail is not None:
+            x0, st0 = np.array([kappa, 0.0]), np.array([0.08, r / 2])
+            lo_, hi_ = np.array([lo, -r]), np.array([hi, r])
+        else:
+            x0, st0 = np.array([kappa, 0.0, 0.0]), np.array([0.08, r / 2, 0.02])
+            lo_, hi_ = np.array([lo, -r, -0.1]), np.array([hi, r, 0.1])
+        x, _, _ = nelder_mead_max(f3, x0, st0, lo_, hi_, max_evals=20 * x0.size, xtol=0.003)
+        apply(x)
+
+    def _near_frames(self, kf: _KeyFrame) -> list[_Frame]:
+        w = self.config.key_frame_time_window * self._half_period * 1e9
+        return [f for f in self._window if f.valid and abs(f.stamp - kf.stamp) <= w]
+
+    # -- timing / pose ---------------------------------------------------------------------------------
+    def _stance(self, k: _KeyFrame, dh: float, u: np.ndarray) -> tuple[str, np.ndarray | None]:
+        """Pivot foot ``dh`` half cycles after key frame ``k`` (negative: before it)."""
+        j = int(math.floor(dh))
+        other = 'l' if k.lead_side == 'r' else 'r'
+        side = k.lead_side if j % 2 == 0 else other
+        step = _finite(k.step_m)
+        if j >= 0:
+            xy = None if k.lead_xy is None else k.lead_xy + j * step * u
+        else:
+            xy = None if k.trail_xy is None else k.trail_xy + (j + 1) * step * u
+        return side, xy
+
+    def _timing(self, stamp: int) -> dict:
+        """Phase, pivot foot and kappa weights of a frame at ``stamp``.
+
+        The bracket (timing class, previous / next key frame) is decided by the key frames' stamps; the
+        phase by their (RQI-refined, ``refine_key_frame_time``) times ``t``.
+        """
+        kfs = self._kfs
+        hp = self._half_period
+        yaw = self._yaw()
+        u = np.array([math.cos(yaw), math.sin(yaw)])
+        ph0 = self.config.first_key_frame_phase
+        i = None
+        for j in range(len(kfs) - 1, -1, -1):
+            if kfs[j].stamp <= stamp:
+                i = j
+                break
+        if i is None or i == len(kfs) - 1:
+            k = kfs[0] if i is None else kfs[i]
+            dh = (stamp - k.t) * 1e-9 / hp
+            phase_abs = ph0 + 0.5 * (k.half + dh)
+            timing = TIMING_BEFORE if i is None else TIMING_AFTER
+            prev_i, next_i = (-1, k.index) if i is None else (k.index, -1)
+            kappa_w = [(k, 1.0)]
+        else:
+            k, k2 = kfs[i], kfs[i + 1]
+            frac = (stamp - k.t) / max(1, k2.t - k.t)
+            n_half = k2.half - k.half
+            dh = n_half * frac
+            phase_abs = ph0 + 0.5 * (k.half + dh)
+            timing, prev_i, next_i = TIMING_BETWEEN, k.index, k2.index
+            if self.config.kappa_blend == 'linear':
+                f = min(1.0, max(0.0, frac))
+                kappa_w = [(k, 1.0 - f), (k2, f)]
+            else:
+                kappa_w = [(k, 1.0)] if frac < 0.5 else [(k2, 1.0)]
+        stance_side, stance_xy = self._stance(k, dh, u)
+        return {'phase_abs': phase_abs, 'timing': timing, 'prev': prev_i, 'next': next_i, 'yaw': yaw,
+                'stance_side': stance_side, 'stance_xy': stance_xy, 'kappa_w': kappa_w}
+
+    def _pose_at(self, tm: dict, fr: _Frame, knee: float, shoulder: float, elbow: float) -> tuple[np.ndarray, float]:
+        kappa = sum(w * self._kappa_of(k, knee) for k, w in tm['kappa_w'])
+        a = self.model.angles(tm['phase_abs'] % 1.0, hip_scale=kappa, knee_scale=knee, shoulder_scale=shoulder,
+                              elbow_scale=elbow)
+        b = self.body
+        off = sole_offsets(a, b)
+        yaw = tm['yaw']
+        c, s = math.cos(yaw), math.sin(yaw)
+        R = np.array([[c, -s], [s, c]])
+        w = off[:, :2] @ R.T
+        si = 0 if tm['stance_side'] == 'l' else 1
+        if tm['stance_xy'] is not None:
+            stance_xy = np.array(tm['stance_xy'], float)
+            line = self._line_y()
+            if line is not None:  # feet on the walking line (a symmetric gait: left/right mirror exactly)
+                stance_xy[1] = line + (1.0 if si == 0 else -1.0) * math.cos(yaw) * b.hip_width_m / 2
+            root_xy = stance_xy - w[si]
+            root_z = -float(off[:, 2].min())  # the lower sole on the floor (heel rise: no ankle DOF)
+        else:  # no feet known: silhouette bottom-centre on the floor
+            foot = self.camera.floor_point(np.array([fr.stats['feet_u'], fr.stats['bottom_v']]))
+            if not np.all(np.isfinite(foot)):
+                foot = np.array([0.0, 5.0, 0.0])
+            line = self._line_y()
+            root_xy = np.array([foot[0] - 0.5 * (w[0, 0] + w[1, 0]), foot[1] + b.hip_width_m / 2 if line is None else line])
+            root_z = -float(off[:, 2].min())
+        return np.concatenate([[root_xy[0], root_xy[1], root_z, yaw], a]), kappa
+
+    def _fit_keyframe(self, fr: _Frame) -> FitResult:
+        if not fr.valid:
+            return self._skip(fr)
+        tm = self._timing(fr.stamp)
+        pose, kappa = self._pose_at(tm, fr, self._knee, self._shoulder, self._elbow)
+        model = self.renderer.render(pose)
+        self.stats['renders'] += 1
+        q = self._rqi(fr, pose)
+        return FitResult(fr.index, fr.stamp, True, 'none', '', tm['timing'], pose, model, q, tm['phase_abs'] % 1.0,
+                         kappa, self._knee, self._shoulder, self._elbow, tm['prev'], tm['next'], self._height)
+
+    # -- factor search ---------------------------------------------------------------------------------
+    def _search_frames(self) -> list[tuple[_Frame, dict]]:
+        if not self._kfs:
+            return []
+        hp = self._half_period * 1e9
+        t0, t1 = self._kfs[0].stamp - hp, self._kfs[-1].stamp + hp
+        cand = [f for f in self._window if f.valid and t0 <= f.stamp <= t1]
+        cand = cand[::-1][::self.config.search_subsample][:self.config.search_max_frames][::-1]
+        return [(f, self._timing(f.stamp)) for f in cand]
+
+    def _mean_rqi(self, frames: list[tuple[_Frame, dict]], knee: float, shoulder: float, elbow: float) -> float:
+        return float(np.mean([self._rqi(f, self._pose_at(tm, f, knee, shoulder, elbow)[0]) for f, tm in frames]))
+
+    def _search_factors(self, *, full: bool) -> None:
+        c = self.config
+        frames = self._search_frames()
+        if not frames:
+            return
+        self.stats['searches'] += 1
+        span = c.refine_span if (not full and c.refine_span > 0) else None
+
+        def bracket(v: float, lo: float, hi: float) -> tuple[float, float]:
+            if span is None:
+                return lo, hi
+            return max(lo, v - span), min(hi, v + span)
+
+        def f_knee(k: float) -> float:
+            self.stats['knee_evals'] += 1
+            return self._mean_rqi(frames, k, self._shoulder, self._elbow)
+
+        if c.tune_width:
+            def f_width(w: float) -> float:
+                self.stats['width_evals'] += 1
+                self._width = w
+                return self._mean_rqi(frames, self._knee, self._shoulder, self._elbow)
+
+            w_span = None if span is None else 0.5 * span
+            lo_w, hi_w = (c.width_min, c.width_max) if w_span is None else \
+                (max(c.width_min, self._width - w_span), min(c.width_max, self._width + w_span))
+            self._width, _, _ = golden_max(f_width, lo_w, hi_w, c.search_tol)
+        self._knee, _, _ = golden_max(f_knee, *bracket(self._knee, c.knee_min, c.knee_max), c.search_tol)
+        lo = np.array([c.shoulder_min, c.elbow_min])
+        hi = np.array([c.shoulder_max, c.elbow_max])
+        if span is not None:
+            lo = np.maximum(lo, np.array([self._shoulder, self._elbow]) - span)
+            hi = np.minimum(hi, np.array([self._shoulder, self._elbow]) + span)
+        x, _ = self._arm_search(frames, lo, hi)
+        self._shoulder, self._elbow = float(x[0]), float(x[1])
+        self._searched = True
+
+    def _arm_search(self, frames, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, float]:
+        c = self.config
+        knee = self._knee
+
+        def f(x: np.ndarray) -> float:
+            self.stats['arm_evals'] += 1
+            return self._mean_rqi(frames, knee, float(x[0]), float(x[1]))
+
+        x0 = np.clip(np.array([self._shoulder, self._elbow]), lo, hi)
+        if c.arm_search == 'nelder_mead':
+            x, v, _ = nelder_mead_max(f, x0, 0.25 * (hi - lo), lo, hi, max_evals=c.arm_max_evals, xtol=c.search_tol)
+            return x, v
+        if c.arm_search == 'coordinate':
+            x, v = x0.copy(), -1.0
+            for _ in range(2):
+                x[0], v, _ = golden_max(lambda s: f(np.array([s, x[1]])), lo[0], hi[0], c.search_tol)
+                x[1], v, _ = golden_max(lambda e: f(np.array([x[0], e])), lo[1], hi[1], c.search_tol)
+            return x, v
+        n = max(2, int(math.sqrt(c.arm_max_evals)))
+        best = (x0, -1.0)
+        for s in np.linspace(lo[0], hi[0], n):
+            for e in np.linspace(lo[1], hi[1], n):
+                v = f(np.array([s, e]))
+                if v > best[1]:
+                    best = (np.array([s, e]), v)
+        return best
+
+    # -- per-frame baseline ----------------------------------------------------------------------------
+    def _fit_per_frame(self, fr: _Frame) -> FitResult:
+        self._window.append(fr)
+        self._version += 1
+        cam, st = self.camera, fr.stats
+        foot = cam.floor_point(np.array([st['feet_u'], st['bottom_v']]))
+        if not np.all(np.isfinite(foot)):
+            return self._skip(fr, 'no_floor', 'the silhouette bottom is above the horizon')
+        yaw = self._yaw_from_window()
+        if self._pf_state is None or yaw != self._pf_yaw:
+            a0 = self.model.angles(0.25)
+            H = self._pf_height(fr, a0, foot)
+            if math.isfinite(H):
+                self._height = H
+            b = self.body
+            off = sole_offsets(a0, b)
+            state = np.concatenate([[foot[0], -float(off[:, 2].min())], a0])
+        else:
+            state = self._pf_state.copy()
+            prev = self._pf_frame
+            # follow the silhouette: shift by the bottom-centre motion on the floor
+            p_prev = cam.floor_point(np.array([prev.stats['feet_u'], prev.stats['bottom_v']]))
+            if np.all(np.isfinite(p_prev)):
+                state[0] += float(foot[0] - p_prev[0])
+        depth_root = float(foot[1] + self.body.hip_width_m / 2)
+
+        def pose_of(x: np.ndarray) -> np.ndarray:
+            return np.concatenate([[x[0], depth_root, x[1], yaw], x[2:]])
+
+        best, q, evals = optimize_pose(lambda x: self._rqi(fr, pose_of(x)), state,
+                                       np.r_[0.05, 0.03, np.full(8, self.config.per_frame_step_rad)],
+                                       np.r_[state[0] - 1.0, 0.3 * self.body.leg_length_m, ANGLE_LO],
+                                       np.r_[state[0] + 1.0, 1.1 * self.body.leg_length_m, ANGLE_HI],
+                                       max_evals=self.config.per_frame_max_evals)
+        self.stats['per_frame_evals'] += evals
+        self._pf_state, self._pf_frame, self._pf_yaw = best, fr, yaw
+        pose = pose_of(best)
+        model = self.renderer.render(pose)
+        return FitResult(fr.index, fr.stamp, True, 'none', f'evaluations={evals}', TIMING_PER_FRAME, pose, model, q,
+                         math.nan, math.nan, math.nan, math.nan, math.nan, -1, -1, self._height)
+
+    def _yaw_from_window(self) -> float:
+        valid = [f for f in self._window if f.valid]
+        if len(valid) >= 2:
+            du = valid[-1].stats['cx'] - valid[0].stats['cx']
+            if abs(du) > 2.0:
+                return 0.0 if du > 0 else math.pi
+        return getattr(self, '_pf_yaw', 0.0) if self._pf_state is not None else 0.0
+
+    def _pf_height(self, fr: _Frame, a: np.ndarray, foot: np.ndarray) -> float:
+        H = self._height
+        for _ in range(3):
+            b = BodyShape.from_height(H)
+            off = sole_offsets(a, b)
+            ratio = (-float(off[:, 2].min()) + b.torso_length_m + b.neck_m + b.head_m) / H
+            top = self.camera.plane_point(np.array([fr.stats['head_u'], fr.stats['top_v']]),
+                                          foot[1] + b.hip_width_m / 2)
+            if not np.all(np.isfinite(top)) or top[2] <= 0:
+                return math.nan
+            H = float(np.clip(top[2] / ratio, 0.5, 2.6))
+        return H
+
+
+def optimize_pose(f, x0: np.ndarray, step: np.ndarray, lo: np.ndarray, hi: np.ndarray, *,
+                  max_evals: int, min_step_frac: float = 0.05) -> tuple[np.ndarray, float, int]:
+    """Maximise ``f`` by compass (pattern) search from ``x0``: try +-step per coordinate, halve when stuck.
+
+    Returns ``(x_best, f_best, evaluations)``.
+    """
+    x = np.clip(np.asarray(x0, float).copy(), lo, hi)
+    step = np.asarray(step, float).copy()
+    s_min = step * min_step_frac
+    fx = f(x)
+    evals = 1
+    while evals < max_evals and np.any(step > s_min):
+        improved = False
+        for i in range(x.size):
+            if step[i] <= s_min[i]:
+                continue
+            for sgn in (1.0, -1.0):
+                if evals >= max_evals:
+                    break
+                y = x.copy()
+                y[i] = min(hi[i], max(lo[i], y[i] + sgn * step[i]))
+                if y[i] == x[i]:
+                    continue
+                fy = f(y)
+                evals += 1
+                if fy > fx:
+                    x, fx, improved = y, fy, True
+                    break
+        if not improved:
+            step *= 0.5
+    return x, fx, evals
+
+
+__all__ = ['CycleInfo', 'FitInput', 'FitResult', 'FitterConfig', 'FootprintInfo', 'GaitFitter', 'KeyFrameInfo',
+           'golden_max', 'nelder_mead_max', 'optimize_pose']

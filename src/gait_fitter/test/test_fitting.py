@@ -1,0 +1,346 @@
+"""Tests of gait_fitter.fitting on rendered synthetic walks with known answers."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from gait_common.camera import CameraModel
+from gait_common.errors import ConfigError
+from gait_fitter.fitting import (
+    TIMING_AFTER,
+    TIMING_BEFORE,
+    TIMING_BETWEEN,
+    TIMING_PER_FRAME,
+    CycleInfo,
+    FitInput,
+    FitterConfig,
+    FootprintInfo,
+    GaitFitter,
+    KeyFrameInfo,
+    golden_max,
+    nelder_mead_max,
+    optimize_pose,
+)
+from gait_fitter.render import SilhouetteRenderer, rqi
+from gait_fitter.synthesis import synthesize_walk
+
+CAM = CameraModel.default(320, 240)
+LAG = 3  # frames between an event and its confirmation upstream
+
+
+def _walk(**kw):
+    args = dict(n_frames=48, fps=25.0, height_m=1.75, depth_y_m=5.0, start_phase=0.5 - 11 / 28, half_period_s=0.56)
+    args.update(kw)
+    walk = synthesize_walk(**args)
+    r = SilhouetteRenderer(walk.body, CAM)
+    masks = [r.render(p) for p in walk.poses]
+    return walk, masks
+
+
+def _footprints(walk):
+    stamps = (walk.times * 1e9).astype(np.int64)
+    out = []
+    for f in walk.footprints:
+        if f.first_frame < 0 or f.last_frame - f.first_frame < 4:
+            continue
+        peak = (f.first_frame + f.last_frame) // 2
+        uv, _ = CAM.project(np.r_[f.xy, 0.0])
+        out.append(FootprintInfo(peak, int(stamps[peak]), (float(uv[0]), float(uv[1])), f.first_frame, f.last_frame,
+                                 (float(f.xy[0]), float(f.xy[1]))))
+    return out
+
+
+def _inputs(walk, masks, *, footprints=True, key_frames=None, lag=LAG, kf_from=0):
+    """FitInputs as the key-frame stage would give them online: events confirmed ``lag`` frames later."""
+    stamps = (walk.times * 1e9).astype(np.int64)
+    kf_idx = walk.key_frame_indices if key_frames is None else key_frames
+    fps = _footprints(walk) if footprints else []
+    out = []
+    for n in range(walk.n_frames):
+        kfs = tuple(KeyFrameInfo(int(k), int(stamps[k])) for k in kf_idx if k <= n - lag and n >= kf_from)[-8:]
+        fpi = tuple(f for f in fps if f.peak_frame_index <= n - lag)[-8:]
+        out.append(FitInput(n, int(stamps[n]), masks[n], CycleInfo(kfs, fpi, None)))
+    return out
+
+
+def _config(walk, **kw):
+    base = dict(first_key_frame_phase=float(walk.key_frame_phases[0] % 1.0) if walk.key_frame_phases.size else 0.0,
+                footprint_foot_fraction=walk.body.heel_m / walk.body.foot_length_m)
+    base.update(kw)
+    return FitterConfig(**base)
+
+
+def _run(fitter, inputs):
+    res = []
+    for inp in inputs:
+        res += fitter.step(inp)
+    return res + fitter.flush()
+
+
+def _iou(res, masks):
+    return [rqi(r.model_mask, masks[r.frame_index]) for r in res if r.fitted]
+
+
+# --------------------------------------------------------------------------------------------------
+# configuration and small numerics
+# --------------------------------------------------------------------------------------------------
+@pytest.mark.parametrize(('field', 'value'), [
+    ('mode', 'fast'), ('hold_max_frames', -1), ('default_half_period_s', 0.0), ('min_person_px', 0),
+    ('knee_max', 0.1), ('arm_search', 'random'), ('first_key_frame_phase', 0.25), ('search_subsample', 0),
+    ('default_height_m', math.nan), ('kappa_blend', 'cubic'), ('footprint_foot_fraction', 1.5),
+])
+def test_config_rejects_bad_values_naming_the_field(field, value):
+    with pytest.raises(ConfigError, match=field):
+        FitterConfig(**{field: value})
+
+
+def test_golden_section_finds_maximum():
+    x, fx, n = golden_max(lambda x: -(x - 0.7) ** 2, 0.0, 2.0, 1e-3)
+    assert abs(x - 0.7) < 2e-3
+    assert n < 25
+
+
+def test_nelder_mead_finds_bounded_maximum():
+    f = lambda x: -((x[0] - 1.3) ** 2 + 2 * (x[1] - 0.4) ** 2)  # noqa: E731
+    x, fx, n = nelder_mead_max(f, np.array([0.5, 1.0]), np.array([0.3, 0.3]), np.array([0.0, 0.0]),
+                               np.array([2.0, 2.0]), max_evals=80, xtol=1e-3)
+    assert np.allclose(x, [1.3, 0.4], atol=0.02)
+    # on the bound
+    x, _, _ = nelder_mead_max(lambda x: x[0] + x[1], np.array([0.5, 0.5]), np.array([0.2, 0.2]),
+                              np.zeros(2), np.ones(2), max_evals=60, xtol=1e-3)
+    assert np.allclose(x, [1.0, 1.0], atol=0.02)
+
+
+# --------------------------------------------------------------------------------------------------
+# key-frame mode
+# --------------------------------------------------------------------------------------------------
+@pytest.fixture(scope='module')
+def tuned_run():
+    walk, masks = _walk(kappa=1.15, knee_scale=1.2, shoulder_scale=1.5, elbow_scale=0.8)
+    fitter = GaitFitter(_config(walk), CAM)
+    res = _run(fitter, _inputs(walk, masks))
+    return walk, masks, fitter, res
+
+
+def test_exactly_one_result_per_frame_in_order(tuned_run):
+    walk, _, _, res = tuned_run
+    assert [r.frame_index for r in res] == list(range(walk.n_frames))
+    assert all(r.fitted and r.reason == 'none' for r in res)
+    assert {r.timing for r in res} <= {TIMING_BEFORE, TIMING_AFTER, TIMING_BETWEEN}
+    first_kf = int(walk.key_frame_indices[0])
+    assert all(r.timing == TIMING_BEFORE for r in res[:first_kf])
+    assert all(r.pose.shape == (12,) and r.model_mask.shape == (240, 320) for r in res)
+
+
+def test_kappa_recovered_from_footprints(tuned_run):
+    walk, _, fitter, _ = tuned_run
+    kk = fitter.key_frame_kappas()
+    assert len(kk) == len(walk.key_frame_indices)
+    for _, kappa, source in kk:
+        assert source == 'footprints'
+        assert abs(kappa - 1.15) < 0.04
+
+
+def test_knee_shoulder_elbow_factors_recovered(tuned_run):
+    _, _, fitter, res = tuned_run
+    knee, shoulder, elbow = fitter.factors
+    assert abs(knee - 1.2) < 0.1
+    assert abs(shoulder - 1.5) < 0.3
+    assert abs(elbow - 0.8) < 0.3
+    assert res[-1].knee_scale == pytest.approx(knee)
+
+
+def test_joint_rmse_and_iou(tuned_run):
+    walk, masks, fitter, res = tuned_run
+    P = np.array([r.pose for r in res])
+    err = P - walk.poses
+    rmse = np.sqrt(np.mean(err ** 2, axis=0))
+    assert np.all(rmse[:3] < 0.05)          # torso position (m)
+    assert abs(err[:, 3]).max() < 1e-9      # heading
+    assert np.all(rmse[4:6] < 0.05)         # hips (rad)
+    assert np.all(rmse[6:8] < 0.08)         # knees
+    assert np.all(rmse[8:] < 0.08)          # arms
+    assert np.mean(_iou(res, masks)) >= 0.85
+    assert abs(fitter.person_height_m - 1.75) < 0.05
+    phase_err = [(r.phase - p + 0.5) % 1.0 - 0.5 for r, p in zip(res, walk.phases, strict=True)]
+    assert np.max(np.abs(phase_err)) < 0.03
+
+
+def test_walking_left_heading_pi_and_online_delay_without_footprints():
+    walk, masks = _walk(direction=-1, kappa=0.95)
+    fitter = GaitFitter(_config(walk), CAM)
+    res = _run(fitter, _inputs(walk, masks, footprints=False))
+    assert [r.frame_index for r in res] == list(range(walk.n_frames))
+    assert all(r.fitted for r in res)
+    assert all(abs(r.pose[3] - math.pi) < 1e-9 for r in res)
+    assert np.mean(_iou(res, masks)) >= 0.75
+    assert all(src == 'silhouette' for _, _, src in fitter.key_frame_kappas())
+
+
+def test_frames_before_first_key_frame_are_held_then_released():
+    walk, masks = _walk()
+    inputs = _inputs(walk, masks)
+    first_kf = int(walk.key_frame_indices[0])
+    fitter = GaitFitter(_config(walk, tune_factors=False), CAM)
+    released = []
+    for n, inp in enumerate(inputs):
+        out = fitter.step(inp)
+        if n < first_kf + LAG:
+            assert out == []
+        released += out
+        if n == first_kf + LAG:
+            assert [r.frame_index for r in out] == list(range(n + 1))
+            assert [r.timing for r in out[:first_kf]] == [TIMING_BEFORE] * first_kf
+            assert out[first_kf].prev_key_frame_index == first_kf
+        if n > first_kf + LAG:
+            assert len(out) == 1 and out[0].timing in (TIMING_AFTER,)
+    assert [r.frame_index for r in released] == list(range(walk.n_frames))
+    assert fitter.flush() == []
+    for r in released[:first_kf]:
+        assert abs((r.phase - walk.phases[r.frame_index] + 0.5) % 1 - 0.5) < 0.03
+        assert r.next_key_frame_index == first_kf and r.prev_key_frame_index == -1
+
+
+def test_held_frames_between_two_key_frames():
+    """Key frames confirmed late (both at once): held frames between them get 'between_key_frames'."""
+    walk, masks = _walk()
+    kfs = walk.key_frame_indices
+    inputs = _inputs(walk, masks, kf_from=int(kfs[1]) + LAG)
+    fitter = GaitFitter(_config(walk, tune_factors=False), CAM)
+    res = _run(fitter, inputs)
+    between = [r for r in res if kfs[0] <= r.frame_index < kfs[1]]
+    assert between and all(r.timing == TIMING_BETWEEN for r in between)
+    assert all(r.prev_key_frame_index == kfs[0] and r.next_key_frame_index == kfs[1] for r in between)
+    assert [r.frame_index for r in res] == list(range(walk.n_frames))
+
+
+def test_skip_reasons_are_reported_in_order():
+    walk, masks = _walk(n_frames=30)
+    inputs = _inputs(walk, masks)
+    inputs[2] = FitInput(2, inputs[2].stamp_ns, None, inputs[2].cycle)
+    inputs[3] = FitInput(3, inputs[3].stamp_ns, masks[3], inputs[3].cycle, status='bad_encoding', detail='x')
+    inputs[4] = FitInput(4, inputs[4].stamp_ns, np.zeros((240, 320), bool), inputs[4].cycle)
+    tiny = np.zeros((240, 320), bool)
+    tiny[10:15, 10:15] = True
+    inputs[20] = FitInput(20, inputs[20].stamp_ns, tiny, inputs[20].cycle)
+    fitter = GaitFitter(_config(walk, tune_factors=False), CAM)
+    res = _run(fitter, inputs)
+    assert [r.frame_index for r in res] == list(range(30))
+    reasons = {r.frame_index: r.reason for r in res}
+    assert reasons[2] == 'no_mask'
+    assert reasons[3] == 'bad_encoding' and res[3].detail == 'x'
+    assert reasons[4] == 'no_person'
+    assert reasons[20] == 'no_person'
+    assert all(reasons[i] == 'none' for i in range(30) if i not in (2, 3, 4, 20))
+    assert all(not r.fitted and r.pose is None and r.timing == '' for r in res if r.reason != 'none')
+
+
+def test_no_key_frame_within_hold_limit_gives_no_gait_cycle():
+    walk, masks = _walk(n_frames=20)
+    inputs = _inputs(walk, masks, key_frames=[])
+    fitter = GaitFitter(_config(walk, hold_max_frames=5), CAM)
+    res = []
+    for n, inp in enumerate(inputs):
+        out = fitter.step(inp)
+        assert len(out) == (1 if n >= 5 else 0)
+        res += out
+    res += fitter.flush()
+    assert [r.frame_index for r in res] == list(range(20))
+    assert all(r.reason == 'no_gait_cycle' and not r.fitted for r in res)
+
+
+def test_flush_releases_held_frames_and_reset_forgets():
+    walk, masks = _walk(n_frames=10)
+    fitter = GaitFitter(_config(walk), CAM)
+    for inp in _inputs(walk, masks, key_frames=[]):
+        assert fitter.step(inp) == []
+    out = fitter.flush()
+    assert [r.reason for r in out] == ['no_gait_cycle'] * 10
+    fitter.reset()
+    assert fitter.flush() == []
+
+
+def test_single_key_frame_only_and_default_camera():
+    walk, masks = _walk(n_frames=30)
+    first = int(walk.key_frame_indices[0])
+    fitter = GaitFitter(_config(walk, tune_factors=False))  # camera from the mask size
+    res = _run(fitter, _inputs(walk, masks, key_frames=[first]))
+    assert [r.frame_index for r in res] == list(range(30))
+    assert all(r.fitted for r in res)
+    assert {r.timing for r in res} == {TIMING_BEFORE, TIMING_AFTER}
+    assert np.mean(_iou(res, masks)) >= 0.7
+
+
+def test_all_empty_masks():
+    fitter = GaitFitter(FitterConfig(), CAM)
+    res = []
+    for n in range(5):
+        res += fitter.step(FitInput(n, n * 40_000_000, np.zeros((240, 320), bool),
+                                    CycleInfo((KeyFrameInfo(0, 0),), (), 0.5)))
+    res += fitter.flush()
+    assert [r.reason for r in res] == ['no_person'] * 5
+
+
+def test_deterministic():
+    walk, masks = _walk(n_frames=36, kappa=1.1, knee_scale=0.9)
+    runs = []
+    for _ in range(2):
+        fitter = GaitFitter(_config(walk), CAM)
+        runs.append(_run(fitter, _inputs(walk, masks)))
+    for a, b in zip(*runs, strict=True):
+        assert a.frame_index == b.frame_index and a.timing == b.timing
+        assert np.array_equal(a.pose, b.pose) and a.rqi == b.rqi
+
+
+def test_arm_search_variants_agree():
+    walk, masks = _walk(n_frames=40, shoulder_scale=1.4, elbow_scale=1.3)
+    found = {}
+    for method in ('nelder_mead', 'coordinate'):
+        fitter = GaitFitter(_config(walk, arm_search=method, refine_online=False), CAM)
+        _run(fitter, _inputs(walk, masks))
+        found[method] = fitter.factors
+    assert abs(found['nelder_mead'][1] - found['coordinate'][1]) < 0.3
+    assert abs(found['nelder_mead'][2] - found['coordinate'][2]) < 0.3
+
+
+# --------------------------------------------------------------------------------------------------
+# per-frame mode
+# --------------------------------------------------------------------------------------------------
+def test_optimize_pose_improves_rqi_over_prior():
+    walk, masks = _walk(n_frames=20)
+    body = walk.body
+    r = SilhouetteRenderer(body, CAM)
+    truth = walk.poses[10]
+    prior = truth.copy()
+    prior[[4, 5, 6, 7, 8, 9, 10, 11]] += np.array([0.2, -0.15, 0.2, -0.1, 0.3, -0.3, 0.2, 0.2])
+    prior[0] += 0.05
+
+    def f(x):
+        p = truth.copy()
+        p[[0, 2]] = x[:2]
+        p[4:] = x[2:]
+        return rqi(r.render(p), masks[10])
+
+    x0 = np.r_[prior[[0, 2]], prior[4:]]
+    before = f(x0)
+    x, after, n = optimize_pose(f, x0, np.r_[0.05, 0.03, np.full(8, 0.12)], x0 - 1.0, x0 + 1.0, max_evals=400)
+    assert after > before + 0.1
+    assert after == pytest.approx(f(x))
+    assert n <= 400
+
+
+def test_per_frame_mode_one_result_per_frame_and_improves():
+    walk, masks = _walk(n_frames=8)
+    fitter = GaitFitter(FitterConfig(mode='per_frame', per_frame_max_evals=150), CAM)
+    inputs = _inputs(walk, masks, key_frames=[])
+    inputs[3] = FitInput(3, inputs[3].stamp_ns, None, inputs[3].cycle)
+    res = _run(fitter, inputs)
+    assert [r.frame_index for r in res] == list(range(8))
+    assert res[3].reason == 'no_mask'
+    fitted = [r for r in res if r.fitted]
+    assert all(r.timing == TIMING_PER_FRAME for r in fitted)
+    assert np.mean([r.rqi for r in fitted]) > 0.6
+    assert all(r.rqi == pytest.approx(rqi(r.model_mask, masks[r.frame_index]), abs=0.02) for r in fitted)

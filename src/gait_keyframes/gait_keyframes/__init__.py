@@ -1,0 +1,1 @@
+"""Key frames (trajectory valleys), mid-stance peaks, static points and footprints, without ROS."""
