@@ -11,7 +11,7 @@ import yaml
 from gait_common import names
 from gait_common.config import config_from_params
 from gait_common.errors import ConfigError
-from gait_common.params import CAMERA_HEIGHT, CAMERA_PITCH, CLOCK_JUMP, PUBLISH_MODEL_MASK, SYNC_WINDOW
+from gait_common.params import CAMERA_HEIGHT, CAMERA_PITCH, CLOCK_JUMP, PUBLISH_MARKERS, PUBLISH_MODEL_MASK, SYNC_WINDOW
 from gait_common.streamcheck import StampCheckConfig
 from gait_common.sync import SyncConfig
 from gait_fitter.fitting import FitterConfig
@@ -99,7 +99,7 @@ class Pipeline:
         self.fitter = FitterProcessor(
             config_from_params(FitterConfig, pf), sync=sync, stamps=stamps,
             camera_height_m=CAMERA_HEIGHT.value(pf), camera_pitch_rad=CAMERA_PITCH.value(pf),
-            publish_model_mask=PUBLISH_MODEL_MASK.value(pf))
+            publish_model_mask=PUBLISH_MODEL_MASK.value(pf), publish_markers=PUBLISH_MARKERS.value(pf))
         self.times = StageTimes()
 
     def on_image(self, msg) -> list[tuple[str, object]]:
@@ -127,6 +127,12 @@ class Pipeline:
         self.keyframes.on_camera_info(msg)
         self.fitter.on_camera_info(msg)
         return []
+
+    def robot_description(self):
+        """std_msgs/String with the URDF of the currently fitted body."""
+        from std_msgs.msg import String
+
+        return String(data=self.fitter.robot_description())
 
     def finish(self) -> list[tuple[str, object]]:
         """End of input: release everything still waiting, stage by stage."""
@@ -159,7 +165,12 @@ class Pipeline:
 
     @staticmethod
     def _fitter_out(fout) -> list[tuple[str, object]]:
+        from std_msgs.msg import String
+
         out: list[tuple[str, object]] = [(names.TOPIC_JOINT_STATES, m) for m in fout.joint_states]
         out += [(names.TOPIC_MODEL_MASK, m) for m in fout.model_masks]
         out += [(names.TOPIC_STATUS, m) for m in fout.statuses]
+        out += [(names.TOPIC_MARKERS, m) for m in fout.markers]
+        if fout.robot_description is not None:
+            out.append((names.TOPIC_ROBOT_DESCRIPTION, String(data=fout.robot_description)))
         return out

@@ -60,10 +60,16 @@ def process_bag(in_bag, out_bag, *, params=None, image_topic=names.TOPIC_IMAGE, 
     decode_errors = 0
     t0 = time.perf_counter()
     with BagWriter(out_bag, overwrite=overwrite) as writer:
+        last_t = [0]
+
         def emit(outputs):
             for topic, msg in outputs:
-                stamp = msg.header.stamp
-                writer.write_ros(topic, msg, int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec))
+                header = getattr(msg, 'header', None)
+                if header is None and getattr(msg, 'markers', None):
+                    header = msg.markers[0].header
+                if header is not None:
+                    last_t[0] = int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
+                writer.write_ros(topic, msg, last_t[0])
                 summary.add(topic, msg)
 
         for topic, msgtype, _t, raw in read_raw(in_bag, topics=list(topics), report=report):
@@ -78,6 +84,9 @@ def process_bag(in_bag, out_bag, *, params=None, image_topic=names.TOPIC_IMAGE, 
                 if msgtype != 'sensor_msgs/msg/Image':
                     report.errors.append(f'{topic}: expected sensor_msgs/msg/Image, found {msgtype}; skipped')
                     continue
+                if summary.frames_in == 0:
+                    last_t[0] = _t
+                    emit([(names.TOPIC_ROBOT_DESCRIPTION, pipeline.robot_description())])
                 summary.frames_in += 1
                 bar.update()
                 emit(pipeline.on_image(msg))

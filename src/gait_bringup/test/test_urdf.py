@@ -1,10 +1,12 @@
 """The URDF loads in a URDF parser, has exactly the JointState joints, and its FK matches gait_fitter's."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
-from gait_bringup.urdf import default_urdf_path, make_urdf
 from gait_common.names import JOINT_NAMES
+from gait_fitter.urdf import make_urdf
 
 yourdfpy = pytest.importorskip('yourdfpy')
 
@@ -17,7 +19,8 @@ def robot(tmp_path_factory):
 
 
 def test_committed_urdf_is_up_to_date():
-    assert default_urdf_path().read_text() == make_urdf()
+    committed = Path(__file__).resolve().parents[1] / 'urdf' / 'gait_walker.urdf'
+    assert committed.read_text() == make_urdf()
 
 
 def test_actuated_joints_are_the_joint_state_names(robot):

@@ -65,7 +65,7 @@ class CameraModel:
         # World -> camera for a level camera: x_c = x_w, y_c = -z_w, z_c = y_w; then pitch down.
         level = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
         c, s = math.cos(self.pitch_rad), math.sin(self.pitch_rad)
-        pitch = np.array([[1.0, 0.0, 0.0], [0.0, c, s], [0.0, -s, c]])
+        pitch = np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
         R = pitch @ level
         centre = np.array([0.0, 0.0, self.height_m])
         object.__setattr__(self, 'R_cw', R)

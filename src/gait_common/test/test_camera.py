@@ -70,3 +70,12 @@ def test_scaled_camera_projects_scaled_pixels():
     big = cam.scaled(2.0)
     p = np.array([0.3, 4.0, 0.5])
     assert big.project(p)[0] == pytest.approx(2.0 * cam.project(p)[0])
+
+
+def test_positive_pitch_looks_down():
+    cam = CameraModel.default(320, 240, pitch_rad=0.3)
+    axis = cam.ray(np.array([160.0, 120.0]))
+    assert axis[2] == pytest.approx(-np.sin(0.3))
+    level = CameraModel.default(320, 240)
+    floor = np.array([0.0, 3.0, 0.0])
+    assert cam.project(floor)[0][1] < level.project(floor)[0][1]

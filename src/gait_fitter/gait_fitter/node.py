@@ -6,9 +6,12 @@ import time
 
 from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image, JointState
+from std_msgs.msg import String
+from visualization_msgs.msg import MarkerArray
 
 from gait_common import names
 from gait_common.node_util import (
+    QOS_LATCHED,
     QOS_STREAM,
     ConfigParameters,
     Diagnostics,
@@ -38,10 +41,14 @@ class FitterNode(Node):
             self.params.config, sync=SyncConfig(window_ns=int(p['sync_window_s'] * 1e9)),
             stamps=StampCheckConfig(clock_jump_ns=int(p['clock_jump_s'] * 1e9)),
             camera_height_m=p['camera_height_m'], camera_pitch_rad=p['camera_pitch_rad'],
-            publish_model_mask=p['publish_model_mask'])
+            publish_model_mask=p['publish_model_mask'], publish_markers=p['publish_markers'])
         self.pub_js = self.create_publisher(JointState, names.TOPIC_JOINT_STATES, QOS_STREAM)
         self.pub_mask = self.create_publisher(Image, names.TOPIC_MODEL_MASK, QOS_STREAM)
         self.pub_status = self.create_publisher(FrameStatus, names.TOPIC_STATUS, QOS_STREAM)
+        self.pub_markers = self.create_publisher(MarkerArray, names.TOPIC_MARKERS, QOS_STREAM)
+        # The URDF of the fitted body, latched for late joiners (robot_state_publisher, RViz, Foxglove).
+        self.pub_urdf = self.create_publisher(String, names.TOPIC_ROBOT_DESCRIPTION, QOS_LATCHED)
+        self.pub_urdf.publish(String(data=self.processor.robot_description()))
         self.create_subscription(GaitCycle, names.TOPIC_CYCLE, self.on_cycle, QOS_STREAM)
         self.create_subscription(Image, names.TOPIC_MASK, self.on_mask, input_qos(p['input_qos']),
                                  event_callbacks=qos_warning_callbacks(self, names.TOPIC_MASK))
@@ -67,6 +74,10 @@ class FitterNode(Node):
             self.pub_mask.publish(m)
         for m in out.statuses:
             self.pub_status.publish(m)
+        for m in out.markers:
+            self.pub_markers.publish(m)
+        if out.robot_description is not None:
+            self.pub_urdf.publish(String(data=out.robot_description))
         if self.processor.counters.resets != self._resets:
             self._resets = self.processor.counters.resets
             self.get_logger().warning(self.processor.last_reset_reason)

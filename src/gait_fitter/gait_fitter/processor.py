@@ -44,11 +44,16 @@ class FitterOutputs:
     joint_states: list[JointState] = field(default_factory=list)
     model_masks: list[Image] = field(default_factory=list)
     statuses: list[FrameStatus] = field(default_factory=list)
+    markers: list = field(default_factory=list)
+    #: The URDF of the fitted body, when it changed (latched by the node).
+    robot_description: str | None = None
 
     def extend(self, other: FitterOutputs) -> None:
         self.joint_states += other.joint_states
         self.model_masks += other.model_masks
         self.statuses += other.statuses
+        self.markers += other.markers
+        self.robot_description = other.robot_description or self.robot_description
 
 
 def cycle_info(msg) -> CycleInfo:
@@ -69,7 +74,8 @@ class FitterProcessor:
 
     def __init__(self, config: FitterConfig | None = None, *, sync: SyncConfig | None = None,
                  stamps: StampCheckConfig | None = None, camera_height_m: float = 1.0,
-                 camera_pitch_rad: float = 0.0, publish_model_mask: bool = True) -> None:
+                 camera_pitch_rad: float = 0.0, publish_model_mask: bool = True,
+                 publish_markers: bool = False) -> None:
         self.config = config or FitterConfig()
         self.fitter = GaitFitter(self.config)
         self.sync = StampSync(sync)
@@ -77,6 +83,10 @@ class FitterProcessor:
         self.camera_height_m = camera_height_m
         self.camera_pitch_rad = camera_pitch_rad
         self.publish_model_mask = publish_model_mask
+        self.publish_markers = publish_markers
+        self._markers = None
+        #: Standing height (m) of the body whose URDF was last handed out; the URDF follows the fit.
+        self._urdf_height: float | None = None
         self.camera_error = ''
         self._camera_key = None
         self.counters = FitterCounters()
@@ -138,6 +148,13 @@ class FitterProcessor:
             results += self.fitter.step(inp)
         return results
 
+    def robot_description(self) -> str:
+        """URDF of the body currently fitted (the default body before any fit)."""
+        from gait_fitter.urdf import make_urdf
+
+        self._urdf_height = round(float(self.fitter.person_height_m), 2)
+        return make_urdf(self.fitter.body)
+
     def _convert(self, results: list[FitResult]) -> FitterOutputs:
         out = FitterOutputs()
         for r in results:
@@ -162,7 +179,20 @@ class FitterProcessor:
                 img.header = header if header is not None else js.header
                 fill_image_msg(img, r.model_mask.astype(np.uint8) * 255)
                 out.model_masks.append(img)
+            if self.publish_markers:
+                out.markers.append(self._body_markers().make(r.pose, js.header.stamp))
+        if results and self._urdf_height is not None \
+                and abs(round(float(self.fitter.person_height_m), 2) - self._urdf_height) >= 0.02:
+            out.robot_description = self.robot_description()
         return out
+
+    def _body_markers(self):
+        from gait_fitter.markers import BodyMarkers
+
+        body = self.fitter.body
+        if self._markers is None or self._markers[0] is not body:
+            self._markers = (body, BodyMarkers(body))
+        return self._markers[1]
 
     @staticmethod
     def _status_msg(r: FitResult, header) -> FrameStatus:
