@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import dataclasses
 import sys
+import threading
 import time
+from collections import deque
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -120,6 +122,62 @@ def qos_warning_callbacks(node, topic: str) -> SubscriptionEventCallbacks:
             f'{topic}: a publisher has incompatible QoS (policy id {event.last_policy_kind}); '
             f'no data will arrive from it. Try input_qos:=sensor_data.')
     return SubscriptionEventCallbacks(incompatible_qos=incompatible)
+
+
+class SerialWorker:
+    """Runs a node's processing on one thread, in arrival order, so subscription callbacks return at once.
+
+    When more than ``max_backlog`` sheddable items (frames) wait, the oldest are handed to ``handle``
+    with ``shed=True``: the node then reports them (status ``shed``) without the expensive work, so an
+    overload is absorbed or shed and counted, never silently dropped by DDS queues.
+    """
+
+    def __init__(self, handle, *, max_backlog: int, name: str = 'gait_worker') -> None:
+        self.handle = handle
+        self.max_backlog = max_backlog
+        self._queue: deque = deque()
+        self._sheddable = 0
+        self._cv = threading.Condition()
+        self._stop = False
+        self.shed = 0
+        self.errors = 0
+        self.last_error = ''
+        self._thread = threading.Thread(target=self._run, name=name, daemon=True)
+        self._thread.start()
+
+    @property
+    def backlog(self) -> int:
+        return self._sheddable
+
+    def submit(self, kind: str, msg, *, sheddable: bool = False) -> None:
+        with self._cv:
+            self._queue.append((kind, msg, sheddable))
+            self._sheddable += sheddable
+            self._cv.notify()
+
+    def stop(self, timeout: float = 5.0) -> None:
+        with self._cv:
+            self._stop = True
+            self._cv.notify()
+        self._thread.join(timeout)
+
+    def _run(self) -> None:
+        while True:
+            with self._cv:
+                while not self._queue and not self._stop:
+                    self._cv.wait()
+                if self._stop and not self._queue:
+                    return
+                kind, msg, sheddable = self._queue.popleft()
+                shed = sheddable and self._sheddable > self.max_backlog
+                self._sheddable -= sheddable
+            if shed:
+                self.shed += 1
+            try:
+                self.handle(kind, msg, shed)
+            except Exception as err:  # noqa: BLE001 - a bug must not kill the node; it is counted and logged
+                self.errors += 1
+                self.last_error = f'{type(err).__name__}: {err}'
 
 
 class Diagnostics:

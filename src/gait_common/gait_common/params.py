@@ -83,7 +83,11 @@ PUBLISH_MARKERS = ParamSpec('publish_markers', False,
                             'publish the superquadric body as a MarkerArray on gait/body_markers (costs CPU)',
                             boolean('publish_markers'))
 
-TRACKER_PARAMS = (INPUT_QOS, SYNC_WINDOW, MASK_TIMEOUT, CLOCK_JUMP)
+MAX_BACKLOG = ParamSpec('max_backlog_frames', 30,
+                        'frames waiting beyond this are shed (status shed, counted) instead of queued without bound',
+                        positive('max_backlog_frames'))
+
+TRACKER_PARAMS = (INPUT_QOS, SYNC_WINDOW, MASK_TIMEOUT, CLOCK_JUMP, MAX_BACKLOG)
 KEYFRAMES_PARAMS = (INPUT_QOS, SYNC_WINDOW, MASK_TIMEOUT, CLOCK_JUMP, CAMERA_HEIGHT, CAMERA_PITCH)
 FITTER_PARAMS = (INPUT_QOS, SYNC_WINDOW, MASK_TIMEOUT, IDLE_FLUSH, CLOCK_JUMP, CAMERA_HEIGHT, CAMERA_PITCH,
-                 PUBLISH_MODEL_MASK, PUBLISH_MARKERS)
+                 PUBLISH_MODEL_MASK, PUBLISH_MARKERS, MAX_BACKLOG)

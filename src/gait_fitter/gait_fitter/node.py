@@ -15,6 +15,7 @@ from gait_common.node_util import (
     QOS_STREAM,
     ConfigParameters,
     Diagnostics,
+    SerialWorker,
     declare_specs,
     input_qos,
     qos_warning_callbacks,
@@ -29,7 +30,7 @@ from gait_msgs.msg import FrameStatus, GaitCycle
 
 
 class FitterNode(Node):
-    """Thin ROS wrapper around :class:`FitterProcessor`."""
+    """Thin ROS wrapper around :class:`FitterProcessor`; processing runs on one worker thread, in order."""
 
     def __init__(self, **kwargs) -> None:
         super().__init__('gait_fitter', **kwargs)
@@ -49,23 +50,48 @@ class FitterNode(Node):
         # The URDF of the fitted body, latched for late joiners (robot_state_publisher, RViz, Foxglove).
         self.pub_urdf = self.create_publisher(String, names.TOPIC_ROBOT_DESCRIPTION, QOS_LATCHED)
         self.pub_urdf.publish(String(data=self.processor.robot_description()))
-        self.create_subscription(GaitCycle, names.TOPIC_CYCLE, self.on_cycle, QOS_STREAM)
-        self.create_subscription(Image, names.TOPIC_MASK, self.on_mask, input_qos(p['input_qos']),
+        self.worker = SerialWorker(self._handle, max_backlog=int(p['max_backlog_frames']), name='gait_fitter')
+        self.create_subscription(GaitCycle, names.TOPIC_CYCLE, lambda m: self.worker.submit('cycle', m, sheddable=True),
+                                 QOS_STREAM)
+        self.create_subscription(Image, names.TOPIC_MASK, lambda m: self.worker.submit('mask', m),
+                                 input_qos(p['input_qos']),
                                  event_callbacks=qos_warning_callbacks(self, names.TOPIC_MASK))
-        self.create_subscription(CameraInfo, names.TOPIC_CAMERA_INFO, self.processor.on_camera_info,
+        self.create_subscription(CameraInfo, names.TOPIC_CAMERA_INFO, lambda m: self.worker.submit('info', m),
                                  input_qos(p['input_qos']))
         self._last_input = time.monotonic()
-        self.create_timer(0.1, self._flush_stale)
+        self.create_timer(0.1, lambda: self.worker.submit('tick', None))
         self.diag = Diagnostics(self, 'gait_fitter', self._diag_values)
         self._resets = 0
         self._idle_flushed = False
 
     def _reconfigure(self, config: FitterConfig) -> None:
+        self.worker.submit('config', config)
+
+    def _handle(self, kind: str, msg, shed: bool) -> None:
         p = self.processor
-        p.config = config
-        p.fitter = type(p.fitter)(config)
-        p._camera_key = None
-        self.get_logger().info('fitter parameters changed; fitting restarted')
+        if kind == 'cycle':
+            t0 = time.perf_counter()
+            self._last_input = time.monotonic()
+            self._idle_flushed = False
+            self._publish(p.on_cycle(msg, shed=shed))
+            self.diag.timed(t0)
+        elif kind == 'mask':
+            self._last_input = time.monotonic()
+            self._publish(p.on_mask(msg))
+        elif kind == 'info':
+            p.on_camera_info(msg)
+        elif kind == 'tick':
+            idle = time.monotonic() - self._last_input
+            if idle > self.idle_flush_s and not self._idle_flushed:
+                self._idle_flushed = True
+                self._publish(p.flush())
+            elif p.sync.pending and idle > self.mask_timeout_s:
+                self._publish(p.flush_masks())
+        elif kind == 'config':
+            p.config = msg
+            p.fitter = type(p.fitter)(msg)
+            p._camera_key = None
+            self.get_logger().info('fitter parameters changed; fitting restarted')
 
     def _publish(self, out: FitterOutputs) -> None:
         for m in out.joint_states:
@@ -83,32 +109,20 @@ class FitterNode(Node):
             self.get_logger().warning(self.processor.last_reset_reason)
             self.diag.warn(self.processor.last_reset_reason)
 
-    def on_cycle(self, msg: GaitCycle) -> None:
-        t0 = time.perf_counter()
-        self._last_input = time.monotonic()
-        self._idle_flushed = False
-        self._publish(self.processor.on_cycle(msg))
-        self.diag.timed(t0)
-
-    def on_mask(self, msg: Image) -> None:
-        self._last_input = time.monotonic()
-        self._publish(self.processor.on_mask(msg))
-
-    def _flush_stale(self) -> None:
-        idle = time.monotonic() - self._last_input
-        if idle > self.idle_flush_s and not self._idle_flushed:
-            self._idle_flushed = True
-            self._publish(self.processor.flush())
-        elif self.processor.sync.pending and idle > self.mask_timeout_s:
-            self._publish(self.processor.flush_masks())
+    def destroy_node(self) -> None:
+        self.worker.stop()
+        super().destroy_node()
 
     def _diag_values(self):
         c = self.processor.counters
-        d = {'frames': c.frames, 'fitted': c.fitted, 'resets': c.resets,
+        d = {'frames': c.frames, 'fitted': c.fitted, 'resets': c.resets, 'shed': self.worker.shed,
+             'backlog': self.worker.backlog,
              'mean_rqi': f'{c.rqi_sum / c.fitted:.3f}' if c.fitted else 'n/a',
              **{f'reason.{k}': v for k, v in c.by_reason.items()}}
         if self.processor.camera_error:
             d['camera'] = self.processor.camera_error
+        if self.worker.errors:
+            d['errors'] = f'{self.worker.errors} (last: {self.worker.last_error})'
         return d
 
 

@@ -106,7 +106,11 @@ class FitterProcessor:
         self.camera_error = ''
         self.fitter.set_camera(cam)
 
-    def on_cycle(self, msg) -> FitterOutputs:
+    def on_cycle(self, msg, *, shed: bool = False) -> FitterOutputs:
+        """Accept one GaitCycle. ``shed=True`` (overload) reports the frame as ``shed`` without fitting it."""
+        if shed and msg.status == 'ok':
+            msg.status = 'shed'
+            msg.detail = 'dropped under overload: the fitter was behind by more than max_backlog_frames'
         out = FitterOutputs()
         stamp = stamp_to_ns(msg.header.stamp)
         if self.stamps.check(stamp) == CLOCK_JUMP:

@@ -12,6 +12,7 @@ from gait_common.node_util import (
     QOS_STREAM,
     ConfigParameters,
     Diagnostics,
+    SerialWorker,
     declare_specs,
     input_qos,
     qos_warning_callbacks,
@@ -22,11 +23,11 @@ from gait_common.streamcheck import StampCheckConfig
 from gait_common.sync import SyncConfig
 from gait_msgs.msg import Tracks
 from gait_tracker.processor import TrackerProcessor
-from gait_tracker.tracking import TrackerConfig
+from gait_tracker.tracking import FeatureTracker, TrackerConfig
 
 
 class TrackerNode(Node):
-    """Thin ROS wrapper around :class:`TrackerProcessor`."""
+    """Thin ROS wrapper around :class:`TrackerProcessor`; processing runs on one worker thread, in order."""
 
     def __init__(self, **kwargs) -> None:
         super().__init__('gait_tracker', **kwargs)
@@ -37,19 +38,36 @@ class TrackerNode(Node):
             self.params.config, sync=SyncConfig(window_ns=int(p['sync_window_s'] * 1e9)),
             stamps=StampCheckConfig(clock_jump_ns=int(p['clock_jump_s'] * 1e9)))
         self.pub = self.create_publisher(Tracks, names.TOPIC_TRACKS, QOS_STREAM)
+        self.worker = SerialWorker(self._handle, max_backlog=int(p['max_backlog_frames']), name='gait_tracker')
         qos = input_qos(p['input_qos'])
-        self.create_subscription(Image, names.TOPIC_IMAGE, self.on_image, qos,
-                                 event_callbacks=qos_warning_callbacks(self, names.TOPIC_IMAGE))
-        self.create_subscription(Image, names.TOPIC_MASK, self.on_mask, qos,
+        self.create_subscription(Image, names.TOPIC_IMAGE, lambda m: self.worker.submit('image', m, sheddable=True),
+                                 qos, event_callbacks=qos_warning_callbacks(self, names.TOPIC_IMAGE))
+        self.create_subscription(Image, names.TOPIC_MASK, lambda m: self.worker.submit('mask', m), qos,
                                  event_callbacks=qos_warning_callbacks(self, names.TOPIC_MASK))
         self._last_input = time.monotonic()
-        self.create_timer(0.1, self._flush_stale)
+        self.create_timer(0.1, lambda: self.worker.submit('tick', None))
         self.diag = Diagnostics(self, 'gait_tracker', self._diag_values)
         self._resets_logged = 0
 
     def _reconfigure(self, config: TrackerConfig) -> None:
-        self.processor.tracker = type(self.processor.tracker)(config)
-        self.get_logger().info('tracker parameters changed; tracks restarted')
+        self.worker.submit('config', config)
+
+    def _handle(self, kind: str, msg, shed: bool) -> None:
+        p = self.processor
+        if kind == 'image':
+            t0 = time.perf_counter()
+            self._last_input = time.monotonic()
+            self._publish(p.on_image(msg, shed=shed))
+            self.diag.timed(t0)
+        elif kind == 'mask':
+            self._last_input = time.monotonic()
+            self._publish(p.on_mask(msg))
+        elif kind == 'tick':
+            if p.sync.pending and time.monotonic() - self._last_input > self.mask_timeout_s:
+                self._publish(p.flush())
+        elif kind == 'config':
+            p.tracker = FeatureTracker(msg)
+            self.get_logger().info('tracker parameters changed; tracks restarted')
 
     def _publish(self, out: list[Tracks]) -> None:
         for m in out:
@@ -59,24 +77,18 @@ class TrackerNode(Node):
             self.get_logger().warning(self.processor.last_reset_reason)
             self.diag.warn(self.processor.last_reset_reason)
 
-    def on_image(self, msg: Image) -> None:
-        t0 = time.perf_counter()
-        self._last_input = time.monotonic()
-        self._publish(self.processor.on_image(msg))
-        self.diag.timed(t0)
-
-    def on_mask(self, msg: Image) -> None:
-        self._last_input = time.monotonic()
-        self._publish(self.processor.on_mask(msg))
-
-    def _flush_stale(self) -> None:
-        if self.processor.sync.pending and time.monotonic() - self._last_input > self.mask_timeout_s:
-            self._publish(self.processor.flush())
-
     def _diag_values(self):
         c = self.processor.counters
-        return {'images': c.images, 'tracks_out': c.outputs, 'resets': c.resets,
-                'pending': self.processor.sync.pending, **{f'status.{k}': v for k, v in c.by_status.items()}}
+        d = {'images': c.images, 'tracks_out': c.outputs, 'resets': c.resets, 'shed': self.worker.shed,
+             'backlog': self.worker.backlog, 'pending_mask': self.processor.sync.pending,
+             **{f'status.{k}': v for k, v in c.by_status.items()}}
+        if self.worker.errors:
+            d['errors'] = f'{self.worker.errors} (last: {self.worker.last_error})'
+        return d
+
+    def destroy_node(self) -> None:
+        self.worker.stop()
+        super().destroy_node()
 
 
 def main(args=None) -> int:

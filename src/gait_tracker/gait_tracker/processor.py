@@ -50,8 +50,11 @@ class TrackerProcessor:
         self._next_index = 0
         self.last_reset_reason = ''
 
-    def on_image(self, msg) -> list[Tracks]:
-        """Accept one image; returns the Tracks released now (possibly for earlier images)."""
+    def on_image(self, msg, *, shed: bool = False) -> list[Tracks]:
+        """Accept one image; returns the Tracks released now (possibly for earlier images).
+
+        ``shed=True`` (the node is overloaded) reports the image with status ``shed`` without tracking it.
+        """
         index = self._next_index
         self._next_index += 1
         self.counters.images += 1
@@ -67,7 +70,9 @@ class TrackerProcessor:
             self.last_reset_reason = f'clock jumped back to {stamp} ns at frame {index}; tracker reset'
             verdict = OK
         gray, status, detail = None, STATUS_OK, ''
-        if verdict != OK:
+        if shed:
+            status, detail = 'shed', 'dropped under overload: the tracker was behind by more than max_backlog_frames'
+        elif verdict != OK:
             status, detail = verdict, f'stamp {stamp} ns is not after the previous image\'s {self.stamps.last_ns} ns'
         else:
             try:

@@ -8,15 +8,19 @@ Per frame (:meth:`Segmenter.step`):
 
    - *learned background* (:meth:`Segmenter.learn_background`, e.g. CASIA-B's empty-room clip
      ``001-bkgrd-090.avi``): the model is learned from the empty scene with
-     ``background_learning_rate`` (-1 = OpenCV's automatic ``1 / min(n, history)``, i.e. a running
-     mean over the clip) and then **frozen** (learning rate 0 while the person is in view) when
-     ``freeze_background`` is set, so a person who slows down or stands is never absorbed into the
-     background;
-   - *running model* (no clip): updated on every frame with ``learning_rate``. The model starts from
-     the first frame, so whatever is in it (a person included) is background at first and a person
-     present in frame 0 leaves a "ghost" until the model forgets it (about ``history`` frames). Only
-     for a static camera: under a panning camera (DAVIS lucia) the whole background moves and the
-     model cannot separate the person (measured: see the gait_tracker test notes / docs).
+     ``background_learning_rate`` (-1 = OpenCV's automatic ``1 / min(2 n, history)`` at frame n)
+     and then **frozen** (learning rate 0 while the person is in view) when ``freeze_background`` is
+     set, so a person who slows down or stands is never absorbed into the background;
+   - *running model* (no clip): updated on every frame with ``learning_rate``. The first frame
+     initialises it, so whatever is in it is background at first: a person present in frame 0 leaves
+     a "ghost", and a person standing still is absorbed, after about ``ln(0.9) / ln(1 - rate)``
+     frames (MOG2's background ratio is 0.9): 35 frames at the default 0.003. Measured on the ten
+     CASIA-B 001 walks (no clip; frames with > 1500 px of person), the masks agree with the
+     learned-background ones at mean IoU 0.95-0.96 for rates 0.002-0.005 (worst frame 0.88), 0.91-0.93
+     at 0.01, 0.66-0.76 at 0.02; OpenCV's automatic rate gives 0.92-0.95 but down to 0.72 on single
+     frames, its early rate being high. Only for a **static camera**: under a
+     panning camera (DAVIS lucia) the whole background moves and the mask is the moving background,
+     not the person (IoU with the hand masks 0.05 for MOG2 and KNN alike).
 
 2. **Shadows**: pixels labelled shadow (darker than the model by a factor in
    ``[shadow_threshold, 1)`` with the same chromaticity; ``detect_shadows``) are background. On
@@ -35,6 +39,13 @@ Per frame (:meth:`Segmenter.step`):
 5. **Holes**: holes of the kept mask (background regions not connected to the image border) of at
    most ``max_hole_fraction`` of the mask's area are filled (parts of the clothing that match the
    background); larger holes (a real gap, e.g. between an arm touching the hip and the body) stay.
+
+Measured (no ground truth exists for CASIA-B here; checked by eye on all ten walks of subject 001):
+with the empty-room clip the silhouettes are clean, feet and head included, no halo; KNN agrees with
+MOG2 at mean IoU 0.93 (it marks parts of the rear trouser leg as shadow), so MOG2 is the default.
+Steps 3-5 applied to the DAVIS lucia hand masks leave them at mean IoU 0.98 (worst 0.95: feet
+separated from the dress at thin ankles are kept, the gaps between the legs partly closed).
+About 2.5-4 ms per 320x240 frame and 18 ms per 854x480 frame (MOG2, on a loaded 2-CPU machine).
 
 No rclpy, no messages. :func:`read_video` is the one I/O helper (used by the node and ``import``).
 """
@@ -124,9 +135,9 @@ class SegmenterConfig:
         shadow (OpenCV's ``tau``, default 0.5).
     learning_rate : float
         Learning rate of the running model (no background clip, or ``freeze_background`` off);
-        -1 = OpenCV's automatic rate ``1 / min(frames seen, history)``.
+        -1 = OpenCV's automatic rate ``1 / min(2 n, history)`` at frame n (see the module docstring).
     background_learning_rate : float
-        Learning rate while learning from an empty-scene clip (-1 = automatic: a running mean).
+        Learning rate while learning from an empty-scene clip (-1 = OpenCV's automatic rate).
     freeze_background : bool
         After :meth:`Segmenter.learn_background`, stop learning (rate 0) so the person is never
         absorbed; off = keep learning with ``learning_rate`` from the learned model.

@@ -11,9 +11,16 @@ from sensor_msgs.msg import Image
 from gait_common import names
 from gait_common.errors import ConfigError, ImageError
 from gait_common.msgconv import fill_image_msg, image_msg_to_array
-from gait_common.node_util import QOS_INPUT_RELIABLE, ConfigParameters, Diagnostics, declare_specs, input_qos, run_node
+from gait_common.node_util import (
+    QOS_INPUT_RELIABLE,
+    ConfigParameters,
+    Diagnostics,
+    declare_specs,
+    input_qos,
+    qos_warning_callbacks,
+    run_node,
+)
 from gait_common.params import INPUT_QOS, ParamSpec
-from gait_tracker.node import qos_warning_callbacks
 from gait_tracker.segmentation import Segmenter, SegmenterConfig, read_video
 
 
