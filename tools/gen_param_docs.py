@@ -53,6 +53,7 @@ def render() -> str:
     from gait_fitter.fitting import FitterConfig
     from gait_keyframes.events import EventConfig
     from gait_keyframes.footprints import FootprintConfig
+    from gait_keyframes.support import SupportConfig
     from gait_tracker.tracking import TrackerConfig
 
     lines = ['# Node parameters', '',
@@ -61,7 +62,7 @@ def render() -> str:
              'message naming it. `config/gait.yaml` in gait_bringup sets them for the live chain and `process`.', '']
     sections = {
         'gait_tracker': [(TrackerConfig, '')],
-        'gait_keyframes': [(EventConfig, 'events.'), (FootprintConfig, 'footprints.')],
+        'gait_keyframes': [(EventConfig, 'events.'), (FootprintConfig, 'footprints.'), (SupportConfig, 'support.')],
         'gait_fitter': [(FitterConfig, '')],
     }
     node_params = {'gait_tracker': TRACKER_PARAMS, 'gait_keyframes': KEYFRAMES_PARAMS, 'gait_fitter': FITTER_PARAMS}

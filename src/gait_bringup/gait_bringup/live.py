@@ -96,12 +96,12 @@ class NodeProcesses:
 
 
 def run_live(bag, out_bag, *, params_file=None, rate: float = 1.0, domain_id: int | None = None,
-             overwrite: bool = True, settle_s: float = 6.0, discovery_timeout_s: float = 30.0,
+             overwrite: bool = True, settle_s: float = 6.0, linger_s: float = 3.0, discovery_timeout_s: float = 30.0,
              extra_node_args=(), during=None) -> LiveResult:
     """Play ``bag`` through the three node processes and record their outputs to ``out_bag``.
 
-    Returns when every played image has its FrameStatus, or ``settle_s`` after the last message if some
-    never come. ``during(procs, player_progress)`` is called from the player thread after each image,
+    Returns when every played image has its FrameStatus (or ``settle_s`` after the last status if some
+    never come), plus ``linger_s`` for the events the nodes release when the stream goes idle. ``during(procs, player_progress)`` is called from the player thread after each image,
     for fault-injection tests.
     """
     import rclpy
@@ -214,11 +214,13 @@ def run_live(bag, out_bag, *, params_file=None, rate: float = 1.0, domain_id: in
                     last_count, last_change = n_status, time.monotonic()
                 if progress['done']:
                     n_images = player.published.get(image_topic, 0)
-                    if n_status >= n_images:
-                        break
-                    if time.monotonic() - last_change > settle_s:
+                    if n_status >= n_images or time.monotonic() - last_change > settle_s:
                         break
             wall = time.perf_counter() - t_start
+            # Events the key-frame lag held back come when the nodes see the stream idle (idle_flush_s).
+            linger_end = time.monotonic() + linger_s
+            while time.monotonic() < linger_end:
+                executor.spin_once(timeout_sec=0.05)
             thread.join(timeout=5)
         summary.frames_in = player.published.get(image_topic, 0)
         if 'last' in cycle_raw:

@@ -19,6 +19,7 @@ from gait_fitter.processor import FitterProcessor
 from gait_keyframes.events import EventConfig
 from gait_keyframes.footprints import FootprintConfig
 from gait_keyframes.processor import KeyframeProcessor
+from gait_keyframes.support import SupportConfig
 from gait_tracker.processor import TrackerProcessor
 from gait_tracker.tracking import TrackerConfig
 
@@ -94,7 +95,8 @@ class Pipeline:
         self.keyframes = KeyframeProcessor(
             config_from_params(EventConfig, pk, prefix='events.'),
             config_from_params(FootprintConfig, pk, prefix='footprints.'), sync=sync, stamps=stamps,
-            camera_height_m=CAMERA_HEIGHT.value(pk), camera_pitch_rad=CAMERA_PITCH.value(pk))
+            camera_height_m=CAMERA_HEIGHT.value(pk), camera_pitch_rad=CAMERA_PITCH.value(pk),
+            support=config_from_params(SupportConfig, pk, prefix='support.'))
         sync, stamps = _common(pf)
         self.fitter = FitterProcessor(
             config_from_params(FitterConfig, pf), sync=sync, stamps=stamps,

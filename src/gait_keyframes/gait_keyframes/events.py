@@ -41,7 +41,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -283,6 +283,29 @@ class GaitEventDetector:
                 events.append(ev)
             self._next_eval += 1
         return events
+
+    def flush(self) -> list[GaitEvent]:
+        """End of the stream: decide the remaining candidates with the right-hand context that exists.
+
+        Online, an event within ``lag_frames`` of the last frame is never confirmed, because the frames
+        that would confirm it never come. At the end of a bag (or when a live stream goes idle) this
+        decides them from the frames there are: trailing unknown samples are fed in, so the smoothing
+        and the prominence test use only real frames. The events carry ``confirmed_frame_index`` = the
+        last real frame. The detector is reset afterwards (the stream has ended).
+        """
+        if self._last is None:
+            return []
+        last = self._last
+        stamps = self._get(self._stamp, max(self._first, last - 10), last)
+        stamps = stamps[np.isfinite(stamps) & (stamps >= 0)]
+        period = float(np.median(np.diff(stamps))) if stamps.size > 1 else 40e6
+        last_stamp = int(stamps[-1]) if stamps.size else 0
+        events: list[GaitEvent] = []
+        for k in range(1, self.lag_frames + 1):
+            events += self.step(last + k, last_stamp + round(k * period), math.nan)
+        out = [replace(e, confirmed_frame_index=last) for e in events if e.frame_index <= last]
+        self.reset()
+        return out
 
     def half_period_s(self) -> float | None:
         """Median spacing (s) of the last ``cadence_window`` key-frame pairs; None until two key frames."""

@@ -23,6 +23,7 @@ from gait_common.sync import SyncConfig
 from gait_keyframes.events import EventConfig
 from gait_keyframes.footprints import FootprintConfig
 from gait_keyframes.processor import KeyframeOutputs, KeyframeProcessor
+from gait_keyframes.support import SupportConfig
 from gait_msgs.msg import Footprint, GaitCycle, KeyFrame, Tracks
 
 
@@ -34,12 +35,16 @@ class KeyframesNode(Node):
         self.ev_params = ConfigParameters(self, EventConfig, prefix='events.', on_change=self._reconfigure)
         self.fp_params = ConfigParameters(self, FootprintConfig, prefix='footprints.',
                                           on_change=self._reconfigure)
+        self.sp_params = ConfigParameters(self, SupportConfig, prefix='support.', on_change=self._reconfigure)
         p = declare_specs(self, KEYFRAMES_PARAMS)
         self.mask_timeout_s = p['mask_timeout_s']
+        self.idle_flush_s = p['idle_flush_s']
+        self._idle_flushed = False
         self.processor = KeyframeProcessor(
             self.ev_params.config, self.fp_params.config, sync=SyncConfig(window_ns=int(p['sync_window_s'] * 1e9)),
             stamps=StampCheckConfig(clock_jump_ns=int(p['clock_jump_s'] * 1e9)),
-            camera_height_m=p['camera_height_m'], camera_pitch_rad=p['camera_pitch_rad'])
+            camera_height_m=p['camera_height_m'], camera_pitch_rad=p['camera_pitch_rad'],
+            support=self.sp_params.config)
         self.pub_cycle = self.create_publisher(GaitCycle, names.TOPIC_CYCLE, QOS_STREAM)
         self.pub_kf = self.create_publisher(KeyFrame, names.TOPIC_KEY_FRAMES, QOS_STREAM)
         self.pub_fp = self.create_publisher(Footprint, names.TOPIC_FOOTPRINTS, QOS_STREAM)
@@ -57,6 +62,7 @@ class KeyframesNode(Node):
         p = self.processor
         p.event_config, p.footprint_config = self.ev_params.config, self.fp_params.config
         p.events = type(p.events)(p.event_config)
+        p.support = type(p.support)(self.sp_params.config)
         p.reset()
         self.get_logger().info('key-frame parameters changed; event detection restarted')
 
@@ -76,6 +82,7 @@ class KeyframesNode(Node):
     def on_tracks(self, msg: Tracks) -> None:
         t0 = time.perf_counter()
         self._last_input = time.monotonic()
+        self._idle_flushed = False
         self._publish(self.processor.on_tracks(msg))
         self.diag.timed(t0)
 
@@ -84,8 +91,13 @@ class KeyframesNode(Node):
         self._publish(self.processor.on_mask(msg))
 
     def _flush_stale(self) -> None:
-        if self.processor.sync.pending and time.monotonic() - self._last_input > self.mask_timeout_s:
+        idle = time.monotonic() - self._last_input
+        if idle > self.idle_flush_s and not self._idle_flushed:
+            # The stream has ended (or paused): decide the events the confirmation lag still holds.
+            self._idle_flushed = True
             self._publish(self.processor.flush())
+        elif self.processor.sync.pending and idle > self.mask_timeout_s:
+            self._publish(self.processor.flush_masks())
 
     def _diag_values(self):
         c = self.processor.counters

@@ -18,6 +18,7 @@ from gait_common.streamcheck import CLOCK_JUMP, OK, StampCheck, StampCheckConfig
 from gait_common.sync import StampSync, SyncConfig
 from gait_keyframes.events import KEY_FRAME, PEAK, EventConfig, GaitEvent, GaitEventDetector
 from gait_keyframes.footprints import Footprint, FootprintConfig, FootprintDetector
+from gait_keyframes.support import DoubleSupportRefiner, SupportConfig
 from gait_msgs.msg import Footprint as FootprintMsg
 from gait_msgs.msg import GaitCycle, KeyFrame
 
@@ -54,8 +55,10 @@ class KeyframeProcessor:
 
     def __init__(self, events: EventConfig | None = None, footprints: FootprintConfig | None = None, *,
                  sync: SyncConfig | None = None, stamps: StampCheckConfig | None = None,
-                 camera_height_m: float = 1.0, camera_pitch_rad: float = 0.0) -> None:
+                 camera_height_m: float = 1.0, camera_pitch_rad: float = 0.0,
+                 support: SupportConfig | None = None) -> None:
         self.event_config = events or EventConfig()
+        self.support = DoubleSupportRefiner(support)
         self.footprint_config = footprints or FootprintConfig()
         self.events = GaitEventDetector(self.event_config)
         self.feet = FootprintDetector(self.footprint_config)
@@ -70,9 +73,11 @@ class KeyframeProcessor:
         self._footprints: deque[FootprintMsg] = deque(maxlen=HISTORY)
         self._peaks: deque[tuple[int, int]] = deque(maxlen=HISTORY)
         self.last_reset_reason = ''
+        self._last_frame_id = ''
 
     def reset(self) -> None:
         self.events.reset()
+        self.support.reset()
         self.feet = FootprintDetector(self.footprint_config)
         self.sync.reset()
         self._key_frames.clear()
@@ -104,8 +109,26 @@ class KeyframeProcessor:
     def on_mask(self, msg) -> KeyframeOutputs:
         return self._release(self.sync.add_mask(stamp_to_ns(msg.header.stamp), msg))
 
-    def flush(self) -> KeyframeOutputs:
+    def flush_masks(self) -> KeyframeOutputs:
+        """Release tracks waiting for a mask that did not come (live mask timeout)."""
         return self._release(self.sync.flush())
+
+    def flush(self) -> KeyframeOutputs:
+        """End of the stream: release everything and decide the events the lag still held back."""
+        out = self._release(self.sync.flush())
+        frame_id = self._last_frame_id
+        for ev in self.events.flush():
+            if ev.kind == KEY_FRAME:
+                ev = self.support.refine(ev)
+                out.key_frames.append(self._key_frame_msg(ev, frame_id))
+                self.counters.key_frames += 1
+            elif ev.kind == PEAK:
+                self._peaks.append((ev.frame_index, ev.stamp_ns))
+                self.counters.peaks += 1
+                for fp in self.feet.add_peak(ev) or []:
+                    out.footprints.append(self._footprint_msg(fp, frame_id))
+                    self.counters.footprints += 1
+        return out
 
     # -- internals ---------------------------------------------------------------------------------
     def _release(self, released) -> KeyframeOutputs:
@@ -115,6 +138,7 @@ class KeyframeProcessor:
         return out
 
     def _process(self, tracks, mask_msg, out: KeyframeOutputs) -> None:
+        self._last_frame_id = tracks.header.frame_id
         index = int(tracks.frame_index)
         stamp = stamp_to_ns(tracks.header.stamp)
         self.counters.frames += 1
@@ -128,11 +152,14 @@ class KeyframeProcessor:
                 mask = mask_msg_to_bool(mask_msg)
             except ImageError:
                 mask = None
+        if not stamp_problem:
+            self.support.add(index, stamp, mask)
         H = np.asarray(tracks.homography, dtype=float).reshape(3, 3)
         new_feet: list[Footprint] = [] if stamp_problem else list(self.feet.step(index, stamp, mask, H))
 
         for ev in events:
             if ev.kind == KEY_FRAME:
+                ev = self.support.refine(ev)
                 out.key_frames.append(self._key_frame_msg(ev, tracks.header.frame_id))
                 self.counters.key_frames += 1
             elif ev.kind == PEAK:
@@ -205,7 +232,7 @@ class KeyframeProcessor:
         m.half_period_s = float(hp) if hp else math.nan
         cad = self.events.cadence_steps_per_min()
         m.cadence_steps_per_min = float(cad) if cad else math.nan
-        m.lag_frames = int(self.events.lag_frames)
+        m.lag_frames = int(self.events.lag_frames + self.support.config.window_frames)
         return m
 
 

@@ -297,3 +297,22 @@ def _check_invariants(half_period, amp, noise, drift, nan_frac, drop_frac, seed)
         assert all(b - a >= det.config.min_separation_frames for a, b in itertools.pairwise(fr))
     hp = det.half_period_s()
     assert hp is None or hp > 0
+
+
+def test_flush_decides_the_events_the_lag_holds_back():
+    """A valley within lag_frames of the end is only confirmed by flush(), once, at the last real frame."""
+    det = GaitEventDetector()
+    half = 12
+    n = 5 * half + 4  # the last valley (frame 60) is 3 frames before the end
+    got = []
+    for f in range(n):
+        y = 100.0 + 5.0 * math.cos(2 * math.pi * f / (2 * half))  # image y: valleys (max y) at multiples of 24
+        got += det.step(f, f * 40_000_000, y)
+    assert all(e.frame_index < n - det.lag_frames for e in got)
+    late = det.flush()
+    assert late, 'flush must decide the held-back events'
+    assert all(e.confirmed_frame_index == n - 1 for e in late)
+    keys = [e.frame_index for e in got + late if e.kind == 'key_frame']
+    assert any(abs(k - 48) <= 1 for k in keys)
+    assert len(keys) == len(set(keys))
+    assert det.flush() == []
