@@ -2,50 +2,66 @@
 
 ``GaitFitter`` turns a stream of silhouettes plus the key frames / footprints found upstream into one
 12-DOF pose per frame. No ROS here: the live node and the offline pipeline feed the same object frame by
-frame, so both give identical results.
+frame, so both give identical, deterministic results (``refit()`` re-runs the factor search over the
+buffered window on demand).
 
 Key-frame mode (the paper)
 --------------------------
-Timing. Key frames (double support) alternate legs: phase 0 (right leg leading) and 0.5 (left leading).
-In a lateral binary silhouette left and right are indistinguishable (mirror-symmetric legs, and the
-arm / leg occlusion order does not change a binary mask), so the assignment is FIXED: the first key frame
-seen after a reset gets ``FitterConfig.first_key_frame_phase`` (default 0, right leading) and each later
-key frame adds ``0.5 * round(dt / half_period)`` (so one missed key frame does not swap the legs). The
-phase of any frame is interpolated between the stamps of the bracketing key frames, or extrapolated
-with the current half period (stamps, not indices, so dropped frames do not matter).
+Timing. Key frames (double support) alternate legs: phase 0 (right leg leading) and 0.5 (left leading);
+each key frame adds ``0.5 * round(dt / half_period)`` to the previous one's phase (a missed key frame
+does not swap the legs). The phase of a frame is interpolated between the bracketing key frames, or
+extrapolated with the current half period (upstream's, else from our key frames, else estimated from the
+masks' feet-spread autocorrelation, else ``default_half_period_s``) -- all by stamps, not indices.
+Left/right: in a lateral silhouette they are NOT quite ambiguous -- the near leg is larger and its foot
+a few pixels lower (perspective, camera above the floor), so a mirrored pose has IoU ~0.75-0.85 with the
+original. ``leg_assignment='auto'`` (default) therefore tries both hypotheses at the first key frame and
+keeps the one with the higher mean RQI over the buffered frames (``first_key_frame_phase`` first, kept on
+a tie); ``'fixed'`` uses ``first_key_frame_phase``.
 
 Hip (closed chain). At key frame i both feet are on the floor: the two footprints of that double
 support (the trailing one, planted at key frame i - 1, and the leading one, planted at i) give the step
 length on the floor, and ``MotionModel.kappa_for_step`` (the exact inverse of the body model; here a
-tabulated version of it) gives ``kappa_i``. ``kappa_i`` applies from a quarter cycle before key frame i
-to halfway to key frame i + 1, i.e. to the frames whose nearest key frame is i (``kappa_blend =
-'piecewise'``, the paper; ``'linear'`` interpolates between key frames instead). When the leading
-footprint is not confirmed yet (online it is confirmed about a quarter cycle after the key frame), the
-step is measured from the silhouette: ``kappa`` maximising the RQI of the key frame with the trailing
-foot anchored (golden-section); it is replaced by the footprint value once that arrives.
+tabulated version of it, so kappa follows the knee factor cheaply) gives ``kappa_i``. ``kappa_i`` applies
+from a quarter cycle before key frame i to halfway to key frame i + 1, i.e. to the frames whose nearest
+key frame is i (``kappa_blend='piecewise'``, the paper; the switch falls at mid-stance where both hips are
+near 0, so the jump is small; ``'linear'`` interpolates between key frames instead). When the leading
+footprint is not confirmed yet (online it comes about a quarter cycle after the key frame) the step is
+measured from the silhouette: kappa (and, without any anchor, the feet midpoint) maximising the RQI at the
+key frame, then jointly with the key instant over the frames around it (Nelder-Mead); the footprint value
+replaces it once it arrives.
 
 Placement (pivot foot, Fig. 7). Between key frames i and i + 1 the foot that led at i (A = A' = A'')
-stays planted; the torso follows from A and the leg angles (``place_on_foot``). Feet are the sole
-points (below the ankle) of footprints (``floor_xy`` or the back-projected ``image_point``, shifted
-from the footprint reference point on the foot, ``footprint_foot_fraction``, to the sole point); the
-foot planted at i is, by continuity, the trailing foot of i + 1. Without footprints the leading and
-trailing feet come from the silhouette fit at the key frame (bottom-centre of the mask on the floor).
-Heading: ``0`` toward the image right, ``pi`` toward the left, from the footprint progression, else from
-the silhouette centroid motion. Height: at each key frame from the mask's top and bottom rows through the
-camera (feet row -> depth on the floor -> metres), divided by the model's head-top height of the key
-frame posture; the median of the recent estimates is used.
+stays planted; the torso follows from A and the leg angles (``place_on_foot`` geometry), its height such
+that the lower sole is on the floor (the model has no ankle: the stance heel rises late in stance, as in
+``synthesis``). Feet: the sole points (below the ankle) of the footprints (``floor_xy`` or the
+back-projected ``image_point``, shifted from the point on the foot, ``footprint_foot_fraction``, to the
+sole point) along the walking line; their depth (ground y) is the walking line +- half the hip width, the
+line from the masks' feet row (``depth_source='silhouette'``, default: a footprint contact point a pixel
+above the floor contact is ~6 cm of depth at 5 m) or from the footprints. The foot planted at i is, by
+continuity, the trailing foot of i + 1. Heading: 0 toward the image right, pi toward the left, from the
+footprint progression, else from the silhouette centroid motion. Height: at each key frame from the
+mask's head-top row at the walking-line depth, divided by the model's head-top height in the key frame
+posture; median over the remembered key frames.
 
-Factors (RQI). After the hip, the knee factor maximising the mean RQI over subsampled recent frames is
-found by golden-section search; then the shoulder and elbow factors together by a bounded Nelder-Mead
-(default) -- see ``arm_search`` and ``tools/bench_fitting.py`` for the evaluation counts against
-coordinate-wise golden search and a grid. Online, the factors are refined at every new key frame using
-the bounded window of recent masks; already-released frames are not revisited.
+Factors (RQI). The knee factor maximising the mean RQI over subsampled recent frames is found by
+golden-section search (~10 evaluations); then the shoulder and elbow factors together by a bounded
+Nelder-Mead (~20-25 evaluations; ``arm_search`` also offers coordinate-wise golden, ~40, and a 7x7 grid,
+49 -- same optimum on the synthetic benchmark, see ``tools/bench_fitting.py``). Before the knee, the body
+girth (``tune_width``, not in the paper) by golden-section. Online the factors are refined at every new
+key frame within +-``refine_span`` of the current values, on the bounded window of recent masks;
+already-released frames are not revisited.
+
+Extensions beyond the paper (each can be switched off; all zero/False = the paper's open-loop model):
+``key_frame_time_range_s`` refines each key instant by RQI (key frames come as whole frames, and with a
+planted foot a phase error of half a frame moves the whole body); ``phase_search`` / ``position_search_m``
+correct each fitted frame's phase and torso position along the heading by RQI (Nelder-Mead, at most
+``correction_max_evals`` renders), warm-started from the previous frame; ``tune_width``.
 
 Per-frame mode (the baseline)
 -----------------------------
 Every frame independently: the 8 limb angles plus the torso x / z are optimised by a compass (pattern)
-search on the RQI, starting from the previous frame's solution (shifted with the silhouette), with no key
-frames and no motion model timing.
+search on the RQI (``per_frame_max_evals``), starting from the previous frame's solution (shifted with the
+silhouette), with no key frames and no motion-model timing.
 """
 
 from __future__ import annotations
@@ -95,7 +111,10 @@ class FitterConfig:
     estimate_half_period: bool = True
     #: Motion model variant ('' = the default CGM2.3 adult curves), see ``MotionModel.variants()``.
     motion_model: str = ''
-    #: Phase of the first key frame seen: 0.0 (right leg leading) or 0.5 (left leading).
+    #: Left/right at the key frames: 'auto' (RQI of both hypotheses at the first key frame) or 'fixed'.
+    leg_assignment: str = 'auto'
+    #: Phase of the first key frame seen: 0.0 (right leg leading) or 0.5 (left leading); with 'auto' the
+    #: hypothesis tried first (kept on a tie).
     first_key_frame_phase: float = 0.0
     #: 'piecewise' (the paper: kappa_i from a quarter cycle before key frame i to halfway to i + 1) or 'linear'.
     kappa_blend: str = 'piecewise'
@@ -139,6 +158,13 @@ class FitterConfig:
     arm_max_evals: int = 40
     #: Half width of the bracket around the current factors for later (online) refinements; 0 = full range.
     refine_span: float = 0.35
+    #: Per fitted frame, slide the torso along the heading by up to +- this (m) to maximise the RQI (golden
+    #: section, ~12 renders); 0 = the paper's pure pivot-foot placement.
+    position_search_m: float = 0.12
+    #: Per fitted frame, also shift the motion model's phase by up to +- this (cycles); 0 = key-frame timing only.
+    phase_search: float = 0.08
+    #: RQI evaluations of that per-frame correction (Nelder-Mead over phase and position).
+    correction_max_evals: int = 24
     #: Frames kept for refinement and key-frame measurement (bounded memory).
     window_frames: int = 150
     #: Key frames remembered (older ones are dropped).
@@ -173,6 +199,8 @@ class FitterConfig:
             bad('depth_source', "must be 'silhouette' or 'footprints'")
         if not 0.0 <= self.feet_row_percentile <= 100.0:
             bad('feet_row_percentile', 'must be in [0, 100]')
+        if self.leg_assignment not in ('auto', 'fixed'):
+            bad('leg_assignment', "must be 'auto' or 'fixed'")
         if self.first_key_frame_phase not in (0.0, 0.5):
             bad('first_key_frame_phase', 'must be 0.0 or 0.5')
         if self.motion_model and self.motion_model not in MotionModel.variants():
@@ -188,7 +216,7 @@ class FitterConfig:
             if not getattr(self, name) > 0:
                 bad(name, 'must be > 0')
         ints_ge = {'hold_max_frames': 0, 'min_person_px': 1, 'search_subsample': 1, 'search_max_frames': 1,
-                   'arm_max_evals': 3, 'window_frames': 2, 'key_frame_history': 2, 'height_window': 1,
+                   'arm_max_evals': 3, 'window_frames': 2, 'correction_max_evals': 3, 'key_frame_history': 2, 'height_window': 1,
                    'per_frame_max_evals': 1}
         for name, lo in ints_ge.items():
             v = getattr(self, name)
@@ -200,6 +228,10 @@ class FitterConfig:
             bad('key_frame_time_range_s', 'must be >= 0')
         if not 0 < self.key_frame_time_window <= 1:
             bad('key_frame_time_window', 'must be in (0, 1]')
+        if self.position_search_m < 0:
+            bad('position_search_m', 'must be >= 0')
+        if not 0 <= self.phase_search <= 0.25:
+            bad('phase_search', 'must be in [0, 0.25]')
         if self.refine_span < 0:
             bad('refine_span', 'must be >= 0')
         if self.default_height_m > 3.0:
@@ -398,6 +430,12 @@ class _Frame:
     def valid(self) -> bool:
         return self.stats is not None and not self.reason
 
+    @property
+    def partial(self) -> bool:
+        """The silhouette touches the image border (the person is cut)."""
+        x0, y0, w, h = self.stats['roi']
+        return x0 == 0 or y0 == 0 or x0 + w >= self.shape[1] or y0 + h >= self.shape[0]
+
 
 @dataclass
 class _KeyFrame:
@@ -473,11 +511,18 @@ class GaitFitter:
         self._pf_state: np.ndarray | None = None
         self._pf_frame: _Frame | None = None
         self._pf_yaw = 0.0
+        self._pf_partial = False
         self._version = 0
+        self._phase0 = c.first_key_frame_phase
+        self._assigned = False
+        #: Mean RQI of the two leg assignments tried at the first key frame (first_key_frame_phase first).
+        self.leg_assignment_scores: tuple[float, float] | None = None
+        self._corr = np.zeros(2)
+        self._corr_key = -2
         self._memos: dict[str, tuple] = {}
         self._new_kf = False
-        self.stats = {'knee_evals': 0, 'arm_evals': 0, 'kappa_evals': 0, 'searches': 0, 'per_frame_evals': 0, 'time_evals': 0, 'width_evals': 0,
-                      'renders': 0}
+        self.stats = dict.fromkeys(('knee_evals', 'arm_evals', 'kappa_evals', 'searches', 'per_frame_evals',
+                                    'time_evals', 'width_evals', 'position_evals', 'assignment_evals', 'renders'), 0)
 
     def step(self, inp: FitInput) -> list[FitResult]:
         """Process one frame; returns the results released now (in frame order)."""
@@ -641,7 +686,7 @@ class GaitFitter:
                 half = prev.half + n
             else:
                 half = 0
-            phase = (self.config.first_key_frame_phase + 0.5 * half) % 1.0
+            phase = (self._phase0 + 0.5 * half) % 1.0
             self._kfs.append(_KeyFrame(int(kf.frame_index), int(kf.stamp_ns), half, phase,
                                        'r' if phase < 0.25 else 'l'))
             last = kf.stamp_ns
@@ -669,7 +714,8 @@ class GaitFitter:
 
         The feet spread peaks at every double support, so the signal repeats every half cycle. Frames are
         resampled on a regular grid by stamp (dropped frames are interpolated); the lag of the highest
-        autocorrelation peak in 0.3..0.8 s is refined by a parabola. None if the peak is weak (< 0.3).
+        autocorrelation peak in 0.3..0.8 s is refined by a parabola. None if the peak is weak (< 0.4) or the
+        frames span fewer than 2.5 half periods.
         """
         fr = [f for f in self._window if f.valid][-75:]
         if len(fr) < 12:
@@ -693,8 +739,8 @@ class GaitFitter:
             return None
         ac = np.array([np.dot(y[:-k], y[k:]) / den * grid.size / (grid.size - k) for k in range(1, hi + 2)])
         k = lo + int(np.argmax(ac[lo - 1:hi]))
-        if ac[k - 1] < 0.3:
-            return None
+        if ac[k - 1] < 0.4 or grid.size < 2.5 * k:
+            return None  # weak, or fewer than 2.5 half periods seen
         if 1 < k < ac.size:
             a, b, c = ac[k - 2], ac[k - 1], ac[k]
             denom = a - 2 * b + c
@@ -790,10 +836,9 @@ class GaitFitter:
         self._new_kf = False
         self._half_period = self._current_half_period()
         yaw = self._yaw()
-        for _ in range(2):  # height <-> key-frame posture
-            self._update_height()
-            for i, kf in enumerate(self._kfs):
-                self._key_frame_feet(i, kf, yaw)
+        if not self._assigned:
+            self._assign_legs(yaw)
+        self._update_feet(yaw)
         self._refine_times(redo=False)
         if self.config.tune_factors and (new_kf or not self._searched) and \
                 (self.config.refine_online or not self._searched):
@@ -801,6 +846,49 @@ class GaitFitter:
             self._search_factors(full=first)
             if first:
                 self._refine_times(redo=True)
+
+    def _update_feet(self, yaw: float) -> None:
+        for _ in range(2):  # height <-> key-frame posture
+            self._update_height()
+            for i, kf in enumerate(self._kfs):
+                self._key_frame_feet(i, kf, yaw)
+
+    def _set_phase0(self, phase0: float) -> None:
+        """(Re)assign the legs: the first key frame remembered gets ``phase0``; derived data is recomputed."""
+        self._phase0 = phase0
+        for kf in self._kfs:
+            kf.phase = (phase0 + 0.5 * kf.half) % 1.0
+            kf.lead_side = 'r' if kf.phase < 0.25 else 'l'
+            kf.step_m, kf.lead_xy, kf.trail_xy, kf.source = math.nan, None, None, 'none'
+            kf.t, kf.time_refined = kf.stamp, False
+
+    def _assign_legs(self, yaw: float) -> None:
+        """Left/right assignment at the first key frame (``leg_assignment='auto'``): of the two hypotheses
+        (the first key frame has the right or the left leg leading) keep the one with the higher mean RQI over
+        the buffered frames. In a lateral view they differ through perspective only -- the near leg is
+        larger and its foot lower in the image (the far one a few pixels higher) -- which the RQI sees.
+        """
+        c = self.config
+        if c.leg_assignment == 'fixed' or not self._kfs:
+            self._set_phase0(c.first_key_frame_phase)
+            self._assigned = True
+            return
+        frames = [f for f in self._window if f.valid][-2 * c.search_max_frames:][::-1][::2][::-1]
+        if not frames:
+            self._set_phase0(c.first_key_frame_phase)
+            return  # no mask yet: decide later
+        scores = []
+        for h in (c.first_key_frame_phase, (c.first_key_frame_phase + 0.5) % 1.0):
+            self._set_phase0(h)
+            self._update_feet(yaw)
+            scores.append(float(np.mean([self._rqi(f, self._pose_at(self._timing(f.stamp), f, self._knee,
+                                                                     self._shoulder, self._elbow)[0])
+                                         for f in frames])))
+            self.stats['assignment_evals'] += len(frames)
+        best = c.first_key_frame_phase if scores[0] >= scores[1] else (c.first_key_frame_phase + 0.5) % 1.0
+        self._set_phase0(best)
+        self.leg_assignment_scores = tuple(scores)
+        self._assigned = True
 
     def _refine_times(self, *, redo: bool) -> None:
         """Sub-frame key instants: shift each key frame's time to maximise the RQI of the frames around it.
@@ -851,7 +939,7 @@ class GaitFitter:
         line = self._line_y()
         for kf in self._kfs:
             fr = self._window_frame(kf.index)
-            if fr is not None and line is not None:
+            if fr is not None and line is not None and not fr.partial:
                 kf.height_m = self._measure_height(fr, kf, line)
         hs = [k.height_m for k in self._kfs if math.isfinite(k.height_m)][-self.config.height_window:]
         if hs:
@@ -1071,7 +1159,7 @@ class GaitFitter:
         hp = self._half_period
         yaw = self._yaw()
         u = np.array([math.cos(yaw), math.sin(yaw)])
-        ph0 = self.config.first_key_frame_phase
+        ph0 = self._phase0
         i = None
         for j in range(len(kfs) - 1, -1, -1):
             if kfs[j].stamp <= stamp:
@@ -1132,10 +1220,48 @@ class GaitFitter:
             return self._skip(fr)
         tm = self._timing(fr.stamp)
         pose, kappa = self._pose_at(tm, fr, self._knee, self._shoulder, self._elbow)
+        q = self._rqi(fr, pose)
+        detail = ''
+        c = self.config
+        r, rp = c.position_search_m, c.phase_search
+        if r > 0 or rp > 0:
+            # Not in the paper: correct the open-loop key-frame timing / placement of this frame by RQI
+            # (a time shift of the motion model within +-phase_search cycles and a slide of the torso along the
+            # heading within +-position_search_m), warm-started from the previous frame's correction.
+            u = np.array([math.cos(tm['yaw']), math.sin(tm['yaw'])])
+            hp_ns = self._half_period * 1e9 * 2.0  # one cycle in ns
+
+            def pose_of(x: np.ndarray) -> tuple[np.ndarray, dict, float]:
+                t2 = tm if x[0] == 0.0 else self._timing(fr.stamp + int(round(x[0] * hp_ns)))
+                p, k = (pose, kappa) if x[0] == 0.0 else self._pose_at(t2, fr, self._knee, self._shoulder, self._elbow)
+                p = p.copy()
+                p[:2] += x[1] * u
+                return p, t2, k
+
+            def f(x: np.ndarray) -> float:
+                self.stats['position_evals'] += 1
+                return self._rqi(fr, pose_of(x)[0])
+
+            lo = np.array([-rp, -r])
+            x0 = np.clip(self._corr if self._corr_key == tm['prev'] else np.zeros(2), lo, -lo)
+            if rp > 0 and r > 0:
+                x, qx, _ = nelder_mead_max(f, x0, np.array([max(rp / 4, 1e-3), max(r / 4, 1e-3)]), lo, -lo,
+                                           max_evals=c.correction_max_evals, xtol=0.002)
+            elif r > 0:
+                d, qx, _ = golden_max(lambda d: f(np.array([0.0, d])), -r, r, 0.004)
+                x = np.array([0.0, d])
+            else:
+                d, qx, _ = golden_max(lambda d: f(np.array([d, 0.0])), -rp, rp, 0.002)
+                x = np.array([d, 0.0])
+            if qx > q:
+                pose, tm2, kappa = pose_of(x)
+                tm = dict(tm, phase_abs=tm2['phase_abs'])
+                q = qx
+                self._corr, self._corr_key = x, tm['prev']
+                detail = f'phase_offset={x[0]:.3f} position_offset_m={x[1]:.3f}'
         model = self.renderer.render(pose)
         self.stats['renders'] += 1
-        q = self._rqi(fr, pose)
-        return FitResult(fr.index, fr.stamp, True, 'none', '', tm['timing'], pose, model, q, tm['phase_abs'] % 1.0,
+        return FitResult(fr.index, fr.stamp, True, 'none', detail, tm['timing'], pose, model, q, tm['phase_abs'] % 1.0,
                          kappa, self._knee, self._shoulder, self._elbow, tm['prev'], tm['next'], self._height)
 
     # -- factor search ---------------------------------------------------------------------------------
@@ -1224,10 +1350,13 @@ class GaitFitter:
         if not np.all(np.isfinite(foot)):
             return self._skip(fr, 'no_floor', 'the silhouette bottom is above the horizon')
         yaw = self._yaw_from_window()
-        if self._pf_state is None or yaw != self._pf_yaw:
+        partial = fr.partial
+        if self._pf_state is None or yaw != self._pf_yaw or (self._pf_partial and not partial):
+            # (re)start from the prior; a silhouette cut by the image border says nothing of the height
+            self._pf_partial = partial
             a0 = self.model.angles(0.25)
             H = self._pf_height(fr, a0, foot)
-            if math.isfinite(H):
+            if math.isfinite(H) and (not partial or self._pf_state is None):
                 self._height = H
             b = self.body
             off = sole_offsets(a0, b)

@@ -71,7 +71,8 @@ def report_synthetic(args) -> None:
         r = SilhouetteRenderer(walk.body, cam)
         masks = [r.render(p) for p in walk.poses]
         print(f'-- case {case}')
-        variants = [('keyframe', dict()), ('keyframe/no-footprints', dict()),
+        paper = dict(key_frame_time_range_s=0.0, phase_search=0.0, position_search_m=0.0, tune_width=False)
+        variants = [('keyframe', dict()), ('keyframe/no-footprints', dict()), ('keyframe/paper-only', paper),
                     ('keyframe/no-time-refine', dict(key_frame_time_range_s=0.0)),
                     ('keyframe/coordinate', dict(arm_search='coordinate')),
                     ('keyframe/grid', dict(arm_search='grid', arm_max_evals=49))]
@@ -169,8 +170,10 @@ def report_casia(args) -> None:
         masks = casia_masks(vid, bk)
         kfs = feet_width_key_frames(masks)
         stamps = [int(i * 40e6) for i in range(len(masks))]
-        for mode in ('keyframe',) + (('per_frame',) if args.per_frame else ()):
-            fitter = GaitFitter(FitterConfig(mode=mode, min_person_px=300))
+        paper = dict(key_frame_time_range_s=0.0, phase_search=0.0, position_search_m=0.0, tune_width=False)
+        for mode, kw in [('keyframe', {}), ('paper-only', paper)] + ([('per_frame', {})] if args.per_frame else []):
+            fitter = GaitFitter(FitterConfig(mode='keyframe' if mode == 'paper-only' else mode, min_person_px=300,
+                                             **kw))
             inputs = []
             for n, m in enumerate(masks):
                 kk = tuple(KeyFrameInfo(k, stamps[k]) for k in kfs if k <= n - args.lag)[-8:]
@@ -180,7 +183,7 @@ def report_casia(args) -> None:
             res, cpu = run(fitter, inputs)
             ok = [x for x in res if x.fitted]
             iou = [rqi(x.model_mask, masks[x.frame_index]) for x in ok]
-            print(f'  {vid.name} {mode:9s} frames {len(res)} fitted {len(ok)} key frames {kfs}  mean IoU '
+            print(f'  {vid.name} {mode:10s} frames {len(res)} fitted {len(ok)} key frames {kfs}  mean IoU '
                   f'{np.mean(iou) if iou else float("nan"):.3f}  cpu/frame {1e3 * cpu / len(res):.1f} ms  '
                   f'height {fitter.person_height_m:.2f}  factors {np.round(fitter.factors, 2)}')
 
