@@ -118,7 +118,9 @@ def read_raw(path: str | os.PathLike, *, topics: Iterable[str] | None = None,
             raise BagError(msg) from None
         try:
             reader = NonSeekingReader(fh, validate_crcs=True)
-            it = reader.iter_messages()
+            # File order, streamed: sorting by log time would buffer the whole file before the first
+            # message, and damage anywhere would then lose everything before it.
+            it = reader.iter_messages(log_time_order=False)
             while True:
                 try:
                     schema, channel, message = next(it)

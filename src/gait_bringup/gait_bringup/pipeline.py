@@ -48,6 +48,9 @@ def load_params(path: str | Path | None = None) -> dict[str, dict]:
     except (OSError, yaml.YAMLError) as err:
         msg = f'cannot read parameters file {p}: {err}'
         raise ConfigError(msg) from None
+    if not isinstance(data, dict):
+        msg = f'parameters file {p} must hold a mapping of node names to ros__parameters, not {type(data).__name__}'
+        raise ConfigError(msg)
     out = {}
     for node, body in data.items():
         params = (body or {}).get('ros__parameters', {}) if isinstance(body, dict) else {}

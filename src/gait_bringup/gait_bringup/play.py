@@ -28,6 +28,9 @@ class Player:
         self.node = node
         self.qos = _qos(qos)
         self.publishers: dict[str, object] = {}
+        self.types: dict[str, str] = {}
+        #: (topic, msgtype) -> messages skipped because the topic already carries another type.
+        self.type_conflicts: dict[tuple[str, str], int] = {}
         self.clock_pub = None
         if publish_clock:
             from rclpy.qos import QoSProfile
@@ -41,10 +44,15 @@ class Player:
         self.on_publish = None
 
     def publisher(self, topic: str, msgtype: str):
+        """The topic's publisher, or None when the topic already carries another type (never mixed)."""
         pub = self.publishers.get(topic)
         if pub is None:
             pub = self.node.create_publisher(ros_message_class(msgtype), topic, self.qos)
             self.publishers[topic] = pub
+            self.types[topic] = msgtype
+        elif self.types[topic] != msgtype:
+            self.type_conflicts[(topic, msgtype)] = self.type_conflicts.get((topic, msgtype), 0) + 1
+            return None
         return pub
 
     def prepare(self, path, topics=None) -> None:
@@ -69,6 +77,8 @@ class Player:
             except BagError as err:
                 if str(err) not in self.report.errors:
                     self.report.errors.append(str(err))
+                continue
+            if pub is None:
                 continue
             if start_wall is None:
                 start_wall, start_bag = time.monotonic(), t_ns
@@ -128,13 +138,23 @@ def main(argv=None) -> int:
             if not wait_for_subscribers(node, first, args.wait_subscribers, args.wait_timeout):
                 print(f'play: warning: fewer than {args.wait_subscribers} subscribers after '
                       f'{args.wait_timeout} s; playing anyway', file=sys.stderr)
+        total = 0
         while True:
+            before = sum(player.published.values())
             counts = player.play(args.bag, rate=args.rate, topics=args.topics)
-            if not args.loop:
+            total = sum(counts.values())
+            if not args.loop or total == before:
                 break
         for topic, n in sorted(counts.items()):
             print(f'{topic}: {n} messages')
         print(f'input: {player.report.summary()}')
+        for key, n in sorted(player.report.skipped_unknown_type.items()):
+            print(f'skipped: {n} messages on {key} (not CDR or no schema)')
+        for (topic, msgtype), n in sorted(player.type_conflicts.items()):
+            print(f'skipped: {n} {msgtype} messages on {topic}, which already carries {player.types[topic]}')
+        if total == 0:
+            print(f'play: error: nothing in {args.bag} could be played', file=sys.stderr)
+            code = 1
     except (BagError, ConfigError) as err:
         print(f'play: error: {err}', file=sys.stderr)
         code = 2

@@ -57,7 +57,9 @@ def process_bag(in_bag, out_bag, *, params=None, image_topic=names.TOPIC_IMAGE, 
     topics = {'/' + image_topic.lstrip('/'): 'image', '/' + mask_topic.lstrip('/'): 'mask',
               '/' + info_topic.lstrip('/'): 'info'}
     bar = Progress(count_frames(in_bag, image_topic) if progress else None, enabled=progress)
-    decode_errors = 0
+    expected = {'image': 'sensor_msgs/msg/Image', 'mask': 'sensor_msgs/msg/Image', 'info': 'sensor_msgs/msg/CameraInfo'}
+    wrong_type: dict[tuple[str, str], int] = {}
+    decode_errors: dict[tuple[str, str], int] = {}
     t0 = time.perf_counter()
     with BagWriter(out_bag, overwrite=overwrite) as writer:
         last_t = [0]
@@ -74,16 +76,15 @@ def process_bag(in_bag, out_bag, *, params=None, image_topic=names.TOPIC_IMAGE, 
 
         for topic, msgtype, _t, raw in read_raw(in_bag, topics=list(topics), report=report):
             kind = topics['/' + topic.lstrip('/')]
+            if msgtype != expected[kind]:
+                wrong_type[(topic, msgtype)] = wrong_type.get((topic, msgtype), 0) + 1
+                continue
             try:
                 msg = deserialize_message(raw, ros_message_class(msgtype))
-            except Exception as err:  # noqa: BLE001 - a bad record is reported, not fatal
-                decode_errors += 1
-                report.errors.append(f'{topic}: could not decode a {msgtype} message ({type(err).__name__})')
+            except Exception:  # noqa: BLE001 - a bad record is reported, not fatal
+                decode_errors[(topic, msgtype)] = decode_errors.get((topic, msgtype), 0) + 1
                 continue
             if kind == 'image':
-                if msgtype != 'sensor_msgs/msg/Image':
-                    report.errors.append(f'{topic}: expected sensor_msgs/msg/Image, found {msgtype}; skipped')
-                    continue
                 if summary.frames_in == 0:
                     last_t[0] = _t
                     emit([(names.TOPIC_ROBOT_DESCRIPTION, pipeline.robot_description())])
@@ -91,11 +92,15 @@ def process_bag(in_bag, out_bag, *, params=None, image_topic=names.TOPIC_IMAGE, 
                 bar.update()
                 emit(pipeline.on_image(msg))
             elif kind == 'mask':
-                if msgtype == 'sensor_msgs/msg/Image':
-                    emit(pipeline.on_mask(msg))
-            elif msgtype == 'sensor_msgs/msg/CameraInfo':
+                emit(pipeline.on_mask(msg))
+            else:
                 emit(pipeline.on_camera_info(msg))
         emit(pipeline.finish())
+    for (topic, msgtype), n in wrong_type.items():
+        report.errors.append(f'{topic}: {n} messages of type {msgtype} skipped '
+                             f'(expected {expected[topics["/" + topic.lstrip("/")]]})')
+    for (topic, msgtype), n in decode_errors.items():
+        report.errors.append(f'{topic}: {n} {msgtype} messages could not be decoded; skipped')
     bar.close()
     summary.wall_s = time.perf_counter() - t0
     summary.stage_cpu_s = pipeline.times
@@ -121,6 +126,9 @@ def main(argv=None) -> int:
     except (BagError, ConfigError) as err:
         print(f'process: error: {err}', file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print(f'process: interrupted; what was processed so far is in {args.output}', file=sys.stderr)
+        return 130
     for line in summary.lines():
         print(line)
     t = summary.stage_cpu_s

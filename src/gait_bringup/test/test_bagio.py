@@ -68,7 +68,9 @@ def test_truncated_file_reads_up_to_the_cut(tmp_path, keep):
     report = ReadReport()
     got = list(read_raw(cut, report=report))
     assert report.truncated
-    assert 0 <= len(got) < 800
+    # Everything in the chunks before the cut comes through, streamed in file order.
+    assert 0 < len(got) <= 800
+    assert [t for t, *_ in got[:2]] == ['/camera/image_raw', '/gait/key_frames']
     assert 'damaged' in report.summary()
 
 

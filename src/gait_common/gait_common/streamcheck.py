@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass
+
+import numpy as np
 
 from gait_common.errors import ConfigError
 
@@ -50,3 +53,41 @@ class StampCheck:
 
     def reset(self) -> None:
         self.last_ns = None
+
+
+class FrameClock:
+    """Frame numbers on the stream's own time base, so dropped frames leave gaps instead of closing up.
+
+    The nominal frame period is a low quantile of the recent stamp steps (drops only lengthen steps),
+    and each frame's number advances by ``round(step / period)``. Smoothing windows and event spacing
+    downstream then stay in real time when a camera or a network drops frames.
+    """
+
+    def __init__(self, *, window: int = 32) -> None:
+        self._steps: deque[int] = deque(maxlen=window)
+        self._last_ns: int | None = None
+        self._n = -1
+
+    def reset(self) -> None:
+        self._steps.clear()
+        self._last_ns = None
+        self._n = -1
+
+    @property
+    def period_ns(self) -> float | None:
+        if not self._steps:
+            return None
+        return float(np.quantile(np.asarray(self._steps, dtype=float), 0.25))
+
+    def index(self, stamp_ns: int) -> int:
+        """The frame number of the next (newer) stamp."""
+        if self._last_ns is None:
+            self._n = 0
+        else:
+            step = int(stamp_ns) - self._last_ns
+            if step > 0:
+                self._steps.append(step)
+            period = self.period_ns or step or 1
+            self._n += max(1, round(step / period))
+        self._last_ns = int(stamp_ns)
+        return self._n

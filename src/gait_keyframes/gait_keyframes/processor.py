@@ -6,7 +6,7 @@ No rclpy graph: the live node and the offline pipeline drive this same object.
 from __future__ import annotations
 
 import math
-from collections import deque
+from collections import OrderedDict, deque
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -14,7 +14,7 @@ from geometry_msgs.msg import Point
 
 from gait_common.errors import ConfigError, ImageError
 from gait_common.msgconv import camera_from_info, mask_msg_to_bool, set_stamp, stamp_to_ns
-from gait_common.streamcheck import CLOCK_JUMP, OK, StampCheck, StampCheckConfig
+from gait_common.streamcheck import CLOCK_JUMP, OK, FrameClock, StampCheck, StampCheckConfig
 from gait_common.sync import StampSync, SyncConfig
 from gait_keyframes.events import KEY_FRAME, PEAK, EventConfig, GaitEvent, GaitEventDetector
 from gait_keyframes.footprints import Footprint, FootprintConfig, FootprintDetector
@@ -74,10 +74,16 @@ class KeyframeProcessor:
         self._peaks: deque[tuple[int, int]] = deque(maxlen=HISTORY)
         self.last_reset_reason = ''
         self._last_frame_id = ''
+        # The detectors count frames on the stream's time base (FrameClock), so a dropped frame is a
+        # gap to them; messages use Tracks.frame_index. This maps one to the other (bounded).
+        self.clock = FrameClock()
+        self._frames: OrderedDict[int, int] = OrderedDict()
 
     def reset(self) -> None:
         self.events.reset()
         self.support.reset()
+        self.clock.reset()
+        self._frames.clear()
         self.feet = FootprintDetector(self.footprint_config)
         self.sync.reset()
         self._key_frames.clear()
@@ -123,7 +129,7 @@ class KeyframeProcessor:
                 out.key_frames.append(self._key_frame_msg(ev, frame_id))
                 self.counters.key_frames += 1
             elif ev.kind == PEAK:
-                self._peaks.append((ev.frame_index, ev.stamp_ns))
+                self._peaks.append((self._frame(ev.frame_index), ev.stamp_ns))
                 self.counters.peaks += 1
                 for fp in self.feet.add_peak(ev) or []:
                     out.footprints.append(self._footprint_msg(fp, frame_id))
@@ -139,10 +145,15 @@ class KeyframeProcessor:
 
     def _process(self, tracks, mask_msg, out: KeyframeOutputs) -> None:
         self._last_frame_id = tracks.header.frame_id
-        index = int(tracks.frame_index)
         stamp = stamp_to_ns(tracks.header.stamp)
         self.counters.frames += 1
         stamp_problem = tracks.status in ('duplicate_stamp', 'out_of_order')
+        index = -1
+        if not stamp_problem:
+            index = self.clock.index(stamp)
+            self._frames[index] = int(tracks.frame_index)
+            while len(self._frames) > 512:
+                self._frames.popitem(last=False)
         y = float(tracks.trajectory_y) if (tracks.has_trajectory and not stamp_problem) else math.nan
         events: list[GaitEvent] = [] if stamp_problem else self.events.step(index, stamp, y)
 
@@ -163,7 +174,7 @@ class KeyframeProcessor:
                 out.key_frames.append(self._key_frame_msg(ev, tracks.header.frame_id))
                 self.counters.key_frames += 1
             elif ev.kind == PEAK:
-                self._peaks.append((ev.frame_index, ev.stamp_ns))
+                self._peaks.append((self._frame(ev.frame_index), ev.stamp_ns))
                 self.counters.peaks += 1
                 new_feet += list(self.feet.add_peak(ev) or [])
         for fp in new_feet:
@@ -172,12 +183,22 @@ class KeyframeProcessor:
         out.cycles.append(self._cycle_msg(tracks, y))
         self.counters.by_status[tracks.status] = self.counters.by_status.get(tracks.status, 0) + 1
 
+    def _frame(self, t: int) -> int:
+        """Tracks.frame_index of detector frame ``t`` (the nearest frame that arrived, for a gap)."""
+        t = int(t)
+        if t in self._frames:
+            return self._frames[t]
+        if not self._frames:
+            return t
+        nearest = min(self._frames, key=lambda k: (abs(k - t), k))
+        return self._frames[nearest]
+
     def _key_frame_msg(self, ev: GaitEvent, frame_id: str) -> KeyFrame:
         m = KeyFrame()
         set_stamp(m.header.stamp, ev.stamp_ns)
         m.header.frame_id = frame_id
-        m.frame_index = int(ev.frame_index)
-        m.confirmed_frame_index = int(ev.confirmed_frame_index)
+        m.frame_index = self._frame(ev.frame_index)
+        m.confirmed_frame_index = self._frame(ev.confirmed_frame_index)
         m.trajectory_y = float(ev.value)
         prev = self._key_frames[-1] if self._key_frames else None
         m.half_period_s = (ev.stamp_ns - stamp_to_ns(prev.header.stamp)) * 1e-9 if prev else math.nan
@@ -188,11 +209,11 @@ class KeyframeProcessor:
         m = FootprintMsg()
         set_stamp(m.header.stamp, fp.peak_stamp_ns)
         m.header.frame_id = frame_id
-        m.peak_frame_index = int(fp.peak_frame_index)
+        m.peak_frame_index = self._frame(fp.peak_frame_index)
         m.image_point = Point(x=float(fp.image_point[0]), y=float(fp.image_point[1]), z=0.0)
         m.stabilised_point = Point(x=float(fp.stabilised_point[0]), y=float(fp.stabilised_point[1]), z=0.0)
-        m.first_frame_index = int(fp.first_frame_index)
-        m.last_frame_index = int(fp.last_frame_index)
+        m.first_frame_index = self._frame(fp.first_frame_index)
+        m.last_frame_index = self._frame(fp.last_frame_index)
         m.n_points = int(fp.n_points)
         m.has_floor_position = False
         if self.camera is not None:

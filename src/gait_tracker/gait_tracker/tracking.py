@@ -397,6 +397,15 @@ def _apply_h(H: np.ndarray, pts: np.ndarray) -> np.ndarray:
     return q[:, :2] / q[:, 2:3]
 
 
+def _largest_blob(mask: np.ndarray) -> np.ndarray:
+    """The largest 8-connected component of a (H, W) bool mask (the mask itself if it has one)."""
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
+    if n <= 2:
+        return mask
+    biggest = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+    return labels == biggest
+
+
 def _inside(pts: np.ndarray, mask: np.ndarray) -> np.ndarray:
     h, w = mask.shape
     xi = np.clip(np.rint(pts[:, 0]).astype(np.int64), 0, w - 1)
@@ -651,14 +660,19 @@ class FeatureTracker:
             return head
         static = self._static_flags()
         if mask is not None:
-            ys, xs = np.nonzero(mask)
+            # The head region is the top of the person's (largest) blob: a stray blob of noise above
+            # or beside the walker must not move it off the person.
+            body = _largest_blob(mask)
+            ys, xs = np.nonzero(body)
             if ys.size == 0:
                 return head
             top, bottom = float(ys.min()), float(ys.max())
             limit = top + cfg.head_fraction * (bottom - top + 1)
             # Inside the mask itself; in the dilation ring only if moving (not background).
             on = _inside(self._pts, mask) | person
-            return on & (self._pts[:, 1] <= limit)
+            x0, x1 = float(xs.min()), float(xs.max())
+            within = (self._pts[:, 0] >= x0 - cfg.mask_dilate_px) & (self._pts[:, 0] <= x1 + cfg.mask_dilate_px)
+            return on & within & (self._pts[:, 1] <= limit) & (self._pts[:, 1] >= top - cfg.mask_dilate_px)
         # No mask: keep the previous head tracks while they live and move ...
         head = self._member & ~static
         if head.any():
