@@ -43,7 +43,7 @@ footprint progression, else from the silhouette centroid motion. Height: at each
 mask's head-top row at the walking-line depth, divided by the model's head-top height in the key frame
 posture; median over the remembered key frames.
 
-Factors (RQI). The knee factor maximising the mean RQI over subsampled recent frames is found by
+Factors (RQI). The knee factor maximising the mean RQI over subsampled recent frames (``search_max_frames``) is found by
 golden-section search (~10 evaluations); then the shoulder and elbow factors together by a bounded
 Nelder-Mead (~20-25 evaluations; ``arm_search`` also offers coordinate-wise golden, ~40, and a 7x7 grid,
 49 -- same optimum on the synthetic benchmark, see ``tools/bench_fitting.py``). Before the knee, the body
@@ -55,7 +55,28 @@ Extensions beyond the paper (each can be switched off; all zero/False = the pape
 ``key_frame_time_range_s`` refines each key instant by RQI (key frames come as whole frames, and with a
 planted foot a phase error of half a frame moves the whole body); ``phase_search`` / ``position_search_m``
 correct each fitted frame's phase and torso position along the heading by RQI (Nelder-Mead, at most
-``correction_max_evals`` renders), warm-started from the previous frame; ``tune_width``.
+``correction_max_evals`` renders, default 8), warm-started from the previous frame; ``tune_width``.
+
+Cost (amortised searches)
+-------------------------
+Every search (leg assignment, silhouette kappa, key instants, factors) is a generator queued by
+``_prepare`` and advanced by ``search_budget`` RQI renders per ``step()`` (placement searches first, then
+key instants, then factors; a running factor search is preempted by a new key frame's placement search);
+its result applies when it ends, and the frames of the first key frame are held until its searches end
+(``hold_for_first_search``). The order depends only on the frame sequence, so offline == online and
+``step()`` stays deterministic; ``flush()`` / ``refit()`` finish all pending searches. Until a key frame's
+silhouette search ends, its step is the quick estimate from the feet extent of its mask (source 'quick').
+Search RQIs render at 1/``rqi_downsample`` resolution with ``rqi_samples`` surface samples, only in the
+overlap of the model's and the silhouette's boxes (``SilhouetteRenderer.render_in_box``); the output model
+mask and ``FitResult.rqi`` are full resolution. Later factor refinements use brackets that narrow to 3x the
+last change (``refine_span_min``). Per fitted frame: one full-resolution render plus the correction
+(``correction_max_evals``).
+Measured (``tools/bench_fitting.py``, 3 synthetic 60-frame walks at 320x240, footprints, this loaded 2-core
+box, one run): keyframe 25.5 ms/frame, slowest step() 22 ms (the previous version, searches inside one
+step: 106 ms/frame, slowest step 1.8 s), IoU 0.890 (0.948 before), RMSE hip/knee/shoulder/elbow
+0.6/1.7/0.6/0.8 deg; with ``phase_search = position_search_m = 0``: 20.7 ms/frame, IoU 0.874; the paper-only
+variant (no time refinement / correction / width) 11.9 ms, IoU 0.847; the untuned prior 2.8 ms, IoU 0.773,
+knee/elbow 5.1/6.5 deg; per-frame mode 126 ms/frame, IoU 0.821, joints 16-23 deg RMSE (4.9x keyframe).
 
 Per-frame mode (the baseline)
 -----------------------------
@@ -149,7 +170,7 @@ class FitterConfig:
     #: Use every n-th eligible buffered frame in the factor search.
     search_subsample: int = 2
     #: At most this many (most recent) frames in the factor search.
-    search_max_frames: int = 16
+    search_max_frames: int = 8
     #: Termination of the 1-D searches (factor units).
     search_tol: float = 0.02
     #: Shoulder + elbow search: 'nelder_mead' | 'coordinate' (golden per axis) | 'grid'.
@@ -158,13 +179,15 @@ class FitterConfig:
     arm_max_evals: int = 40
     #: Half width of the bracket around the current factors for later (online) refinements; 0 = full range.
     refine_span: float = 0.35
+    #: The bracket of each factor then narrows to 3x its last change, down to this.
+    refine_span_min: float = 0.1
     #: Per fitted frame, slide the torso along the heading by up to +- this (m) to maximise the RQI (golden
     #: section, ~12 renders); 0 = the paper's pure pivot-foot placement.
     position_search_m: float = 0.12
     #: Per fitted frame, also shift the motion model's phase by up to +- this (cycles); 0 = key-frame timing only.
     phase_search: float = 0.08
     #: RQI evaluations of that per-frame correction (Nelder-Mead over phase and position).
-    correction_max_evals: int = 24
+    correction_max_evals: int = 8
     #: Frames kept for refinement and key-frame measurement (bounded memory).
     window_frames: int = 150
     #: Key frames remembered (older ones are dropped).
@@ -181,6 +204,18 @@ class FitterConfig:
     #: Silhouette fit of kappa at a key frame: search range.
     kappa_min: float = 0.2
     kappa_max: float = 2.5
+    #: RQI evaluations of that fit (the joint kappa / key-instant refinement gets a third of it per variable).
+    kappa_max_evals: int = 30
+    #: RQI of the searches at 1/rqi_downsample resolution (silhouette area-downsampled, camera scaled) with
+    #: ``rqi_samples`` (latitude, longitude) surface samples per part; outputs are rendered at full resolution.
+    rqi_downsample: int = 2
+    rqi_samples: tuple[int, int] = (7, 16)
+    #: RQI renders per step() spent on the key-frame searches (silhouette kappa, key instants, factors), which
+    #: continue over the following frames; their results apply when they finish. 0 = finish every search
+    #: inside the step that starts it.
+    search_budget: int = 16
+    #: Frames of the first key frame are held until its searches finish (at most hold_max_frames).
+    hold_for_first_search: bool = True
 
     def __post_init__(self) -> None:
         def bad(name: str, why: str) -> None:
@@ -207,7 +242,7 @@ class FitterConfig:
             bad('motion_model', f'must be one of {MotionModel.variants()}')
         for f in fields(self):
             v = getattr(self, f.name)
-            if isinstance(v, (bool, str)):
+            if isinstance(v, (bool, str, tuple)):
                 continue
             if isinstance(v, float) and not math.isfinite(v):
                 bad(f.name, 'must be finite')
@@ -217,11 +252,15 @@ class FitterConfig:
                 bad(name, 'must be > 0')
         ints_ge = {'hold_max_frames': 0, 'min_person_px': 1, 'search_subsample': 1, 'search_max_frames': 1,
                    'arm_max_evals': 3, 'window_frames': 2, 'correction_max_evals': 3, 'key_frame_history': 2, 'height_window': 1,
-                   'per_frame_max_evals': 1}
+                   'per_frame_max_evals': 1,
+                   'rqi_downsample': 1, 'search_budget': 0}
         for name, lo in ints_ge.items():
             v = getattr(self, name)
             if not isinstance(v, int) or v < lo:
                 bad(name, f'must be an integer >= {lo}')
+        if len(self.rqi_samples) != 2 or not all(isinstance(v, int) for v in self.rqi_samples) \
+                or self.rqi_samples[0] < 2 or self.rqi_samples[1] < 3:
+            bad('rqi_samples', 'must be (n_theta >= 2, n_phi >= 3) integers')
         if not 0.0 <= self.footprint_foot_fraction <= 1.0:
             bad('footprint_foot_fraction', 'must be in [0, 1]')
         if self.key_frame_time_range_s < 0:
@@ -315,38 +354,40 @@ class FitResult:
 # --------------------------------------------------------------------------------------------------
 # Small numeric helpers
 # --------------------------------------------------------------------------------------------------
-def golden_max(f, lo: float, hi: float, tol: float) -> tuple[float, float, int]:
-    """Maximise a unimodal ``f`` on ``[lo, hi]`` by golden-section search.
+def golden_ask(lo: float, hi: float, tol: float):
+    """Golden-section search as an ask/tell generator: yields points, is sent their values.
 
-    Returns ``(x_best, f_best, evaluations)``; the best evaluated point (ends excluded) is returned.
+    Returns (``StopIteration.value``) ``(x_best, f_best, evaluations)``; ends excluded. Driving it with
+    ``f`` (:func:`golden_max`) or incrementally (``GaitFitter``'s budgeted searches) gives the same points.
     """
     a, b = float(lo), float(hi)
     c = b - _GOLDEN * (b - a)
     d = a + _GOLDEN * (b - a)
-    fc, fd = f(c), f(d)
+    fc = yield c
+    fd = yield d
     n = 2
     best = (c, fc) if fc >= fd else (d, fd)
     while b - a > tol:
         if fc >= fd:
             b, d, fd = d, c, fc
             c = b - _GOLDEN * (b - a)
-            fc = f(c)
+            fc = yield c
             n += 1
             if fc > best[1]:
                 best = (c, fc)
         else:
             a, c, fc = c, d, fd
             d = a + _GOLDEN * (b - a)
-            fd = f(d)
+            fd = yield d
             n += 1
             if fd > best[1]:
                 best = (d, fd)
     return best[0], best[1], n
 
 
-def nelder_mead_max(f, x0: np.ndarray, step: np.ndarray, lo: np.ndarray, hi: np.ndarray, *,
-                    max_evals: int, xtol: float) -> tuple[np.ndarray, float, int]:
-    """Maximise ``f`` with a bounded (clipped) Nelder-Mead simplex; returns ``(x, f, evaluations)``."""
+def nelder_mead_ask(x0: np.ndarray, step: np.ndarray, lo: np.ndarray, hi: np.ndarray, *,
+                    max_evals: int, xtol: float):
+    """Bounded (clipped) Nelder-Mead maximisation as an ask/tell generator (see :func:`golden_ask`)."""
     lo, hi = np.asarray(lo, float), np.asarray(hi, float)
     x0 = np.clip(np.asarray(x0, float), lo, hi)
     n = x0.size
@@ -355,7 +396,9 @@ def nelder_mead_max(f, x0: np.ndarray, step: np.ndarray, lo: np.ndarray, hi: np.
         x = x0.copy()
         x[i] = x[i] + step[i] if x[i] + step[i] <= hi[i] else x[i] - step[i]
         simplex.append(np.clip(x, lo, hi))
-    vals = [f(x) for x in simplex]
+    vals = []
+    for x in simplex:
+        vals.append((yield x))
     evals = n + 1
     while evals < max_evals:
         order = np.argsort(vals)[::-1]  # best first
@@ -366,11 +409,11 @@ def nelder_mead_max(f, x0: np.ndarray, step: np.ndarray, lo: np.ndarray, hi: np.
         centroid = np.mean(simplex[:-1], axis=0)
         worst = simplex[-1]
         xr = np.clip(centroid + (centroid - worst), lo, hi)
-        fr = f(xr)
+        fr = yield xr
         evals += 1
         if fr > vals[0]:
             xe = np.clip(centroid + 2.0 * (centroid - worst), lo, hi)
-            fe = f(xe)
+            fe = yield xe
             evals += 1
             simplex[-1], vals[-1] = (xe, fe) if fe > fr else (xr, fr)
         elif fr > vals[-2]:
@@ -378,17 +421,52 @@ def nelder_mead_max(f, x0: np.ndarray, step: np.ndarray, lo: np.ndarray, hi: np.
         else:
             xc = np.clip(centroid + 0.5 * (worst - centroid), lo, hi) if fr <= vals[-1] else \
                 np.clip(centroid + 0.5 * (xr - centroid), lo, hi)
-            fc = f(xc)
+            fc = yield xc
             evals += 1
             if fc > max(fr, vals[-1]):
                 simplex[-1], vals[-1] = xc, fc
             else:  # shrink toward the best
                 for i in range(1, n + 1):
                     simplex[i] = simplex[0] + 0.5 * (simplex[i] - simplex[0])
-                    vals[i] = f(simplex[i])
+                    vals[i] = yield simplex[i]
                     evals += 1
     i = int(np.argmax(vals))
     return simplex[i], float(vals[i]), evals
+
+
+def _drive(opt, f):
+    """Run an ask/tell optimiser with a plain function ``f``."""
+    try:
+        x = next(opt)
+        while True:
+            x = opt.send(f(x))
+    except StopIteration as e:
+        return e.value
+
+
+def _drive_g(opt, f_g):
+    """Run an ask/tell optimiser with a generator function ``f_g`` (``yield from``-able, returns the value)."""
+    try:
+        x = next(opt)
+        while True:
+            v = yield from f_g(x)
+            x = opt.send(v)
+    except StopIteration as e:
+        return e.value
+
+
+def golden_max(f, lo: float, hi: float, tol: float) -> tuple[float, float, int]:
+    """Maximise a unimodal ``f`` on ``[lo, hi]`` by golden-section search.
+
+    Returns ``(x_best, f_best, evaluations)``; the best evaluated point (ends excluded) is returned.
+    """
+    return _drive(golden_ask(lo, hi, tol), f)
+
+
+def nelder_mead_max(f, x0: np.ndarray, step: np.ndarray, lo: np.ndarray, hi: np.ndarray, *,
+                    max_evals: int, xtol: float) -> tuple[np.ndarray, float, int]:
+    """Maximise ``f`` with a bounded (clipped) Nelder-Mead simplex; returns ``(x, f, evaluations)``."""
+    return _drive(nelder_mead_ask(x0, step, lo, hi, max_evals=max_evals, xtol=xtol), f)
 
 
 def _finite(v: float) -> float:
@@ -415,6 +493,20 @@ def _mask_stats(mask: np.ndarray) -> dict | None:
         'feet_lo_u': float(xs[low].min() + x0), 'feet_hi_u': float(xs[low].max() + 1 + x0),
         'head_u': float(xs[top].mean() + x0 + 0.5),
     }
+
+
+def _small_stats(st: dict, f: int) -> None:
+    """Add the silhouette at 1/f resolution (a pixel is set when at least half of its f x f block is)."""
+    x0, y0, w, h = st['roi']
+    if f == 1:
+        st['s_crop'], st['s_x0'], st['s_y0'], st['s_area'] = st['crop'], x0, y0, st['area']
+        return
+    X0, Y0 = x0 // f, y0 // f
+    X1, Y1 = -(-(x0 + w) // f), -(-(y0 + h) // f)
+    pad = np.zeros(((Y1 - Y0) * f, (X1 - X0) * f), np.uint8)
+    pad[y0 - Y0 * f:y0 - Y0 * f + h, x0 - X0 * f:x0 - X0 * f + w] = st['crop']
+    small = pad.reshape(Y1 - Y0, f, X1 - X0, f).sum(axis=(1, 3)) * 2 >= f * f
+    st['s_crop'], st['s_x0'], st['s_y0'], st['s_area'] = small, X0, Y0, int(np.count_nonzero(small))
 
 
 @dataclass
@@ -452,6 +544,9 @@ class _KeyFrame:
     #: Time of the key instant (ns): the stamp, or the stamp refined by RQI (``refine_key_frame_time``).
     t: int = 0
     time_refined: bool = False
+    #: A silhouette kappa search / key-instant search for this key frame is queued or running.
+    sil_pending: bool = False
+    time_pending: bool = False
 
     def __post_init__(self) -> None:
         self.t = self.t or self.stamp
@@ -482,6 +577,7 @@ class GaitFitter:
             return
         self.camera = camera
         self._renderer = None
+        self._drop_kf_jobs()
         for kf in self._kfs:
             kf.lead_xy = kf.trail_xy = None
             kf.source = 'none'
@@ -521,6 +617,14 @@ class GaitFitter:
         self._corr_key = -2
         self._memos: dict[str, tuple] = {}
         self._new_kf = False
+        #: Pending searches (generators yielding after each RQI render), run FIFO within search_budget.
+        self._jobs: list[list] = []
+        self._job_seq = 0
+        self._factor_job_queued = False
+        self._factor_job_wanted = False
+        self._warmup = False
+        self._assign_queued = False
+        self._spans: dict[str, float] = {}
         self.stats = dict.fromkeys(('knee_evals', 'arm_evals', 'kappa_evals', 'searches', 'per_frame_evals',
                                     'time_evals', 'width_evals', 'position_evals', 'assignment_evals', 'renders'), 0)
 
@@ -550,18 +654,25 @@ class GaitFitter:
                     out.append(self._skip(h))
             return out
         self._prepare()
+        self._run_jobs(self.config.search_budget)
+        self._held.append(fr)
+        if self._warmup and len(self._held) <= self.config.hold_max_frames:
+            return out  # the first key frame's searches are still running: hold
+        self._warmup = False
         while self._held:
             out.append(self._fit_keyframe(self._held.popleft()))
-        out.append(self._fit_keyframe(fr))
         return out
 
     def flush(self) -> list[FitResult]:
         """End of stream: release every held frame."""
         out: list[FitResult] = []
+        if self._kfs:
+            self._prepare()
+            self._run_jobs(0)
+            self._warmup = False
         while self._held:
             h = self._held.popleft()
             if self._kfs:
-                self._prepare()
                 out.append(self._fit_keyframe(h))
             elif h.valid:
                 out.append(self._skip(h, 'no_gait_cycle', 'end of stream before the first key frame'))
@@ -573,7 +684,9 @@ class GaitFitter:
         """Re-run the factor search over the whole buffered window now (offline use); returns the factors."""
         if self._kfs:
             self._prepare()
-            self._search_factors(full=True)
+            self._run_jobs(0)
+            self._queue(2, self._factor_job(full=True))
+            self._run_jobs(0)
         return {'knee_scale': self._knee, 'shoulder_scale': self._shoulder, 'elbow_scale': self._elbow}
 
     @property
@@ -617,6 +730,7 @@ class GaitFitter:
             fr.reason, fr.detail = 'no_person', f'mask has {area} px < min_person_px={self.config.min_person_px}'
             return fr
         fr.stats = _mask_stats(mask)
+        _small_stats(fr.stats, self.config.rqi_downsample)
         return fr
 
     def _skip(self, fr: _Frame, reason: str | None = None, detail: str | None = None) -> FitResult:
@@ -646,22 +760,51 @@ class GaitFitter:
             self._renderer = r
         return self._renderer
 
-    def _rqi(self, fr: _Frame, pose: np.ndarray) -> float:
-        """RQI of ``pose`` against the frame's silhouette, rendered in the union of both boxes only."""
-        r = self.renderer
+    def _search_renderer(self, width: float | None = None) -> SilhouetteRenderer:
+        """Renderer of the RQI searches: reduced resolution and sampling (``rqi_downsample``, ``rqi_samples``)."""
+        w = self._width if width is None else float(width)
+        key = ('search', self._height, w, id(self.camera))
+        r = self._renderers.get(key)
+        if r is None:
+            if len(self._renderers) > 32:
+                self._renderers.clear()
+            f = self.config.rqi_downsample
+            body = self.body if w == self._width else BodyShape.from_height(self._height, width_scale=w)
+            cam = self.camera if f == 1 else self.camera.scaled(1.0 / f)
+            nt, nph = self.config.rqi_samples
+            r = SilhouetteRenderer(body, cam, n_theta=nt, n_phi=nph)
+            self._renderers[key] = r
+        return r
+
+    def _rqi(self, fr: _Frame, pose: np.ndarray, width: float | None = None) -> float:
+        """Search RQI of ``pose`` against the frame's silhouette (reduced resolution, overlap boxes only)."""
+        r = self._search_renderer(width)
         self.stats['renders'] += 1
-        x0, y0, w, h = fr.stats['roi']
-        bx, by, bw, bh = r.bbox(pose, margin_px=1)
-        H, W = fr.shape
-        ux0, uy0 = max(0, min(x0, bx)), max(0, min(y0, by))
-        ux1, uy1 = min(W, max(x0 + w, bx + bw)), min(H, max(y0 + h, by + bh))
-        if ux1 <= ux0 or uy1 <= uy0:
+        st = fr.stats
+        m, bx, by = r.render_in_box(pose)
+        H, W = r.shape
+        # model pixels outside the image do not count (a person cut by the border)
+        cx0, cy0 = max(0, -bx), max(0, -by)
+        cx1, cy1 = min(m.shape[1], W - bx), min(m.shape[0], H - by)
+        if cx1 <= cx0 or cy1 <= cy0:
             return 0.0
-        m = r.render(pose, roi=(ux0, uy0, ux1 - ux0, uy1 - uy0))
-        s = np.zeros_like(m)
-        s[y0 - uy0:y0 - uy0 + h, x0 - ux0:x0 - ux0 + w] = fr.stats['crop']
-        inter = np.count_nonzero(m & s)
-        union = np.count_nonzero(m) + fr.stats['area'] - inter
+        m = m[cy0:cy1, cx0:cx1]
+        bx, by = bx + cx0, by + cy0
+        sc, sx, sy = st['s_crop'], st['s_x0'], st['s_y0']
+        ox0, oy0 = max(bx, sx), max(by, sy)
+        ox1, oy1 = min(bx + m.shape[1], sx + sc.shape[1]), min(by + m.shape[0], sy + sc.shape[0])
+        inter = 0
+        if ox1 > ox0 and oy1 > oy0:
+            inter = int(np.count_nonzero(m[oy0 - by:oy1 - by, ox0 - bx:ox1 - bx] & sc[oy0 - sy:oy1 - sy, ox0 - sx:ox1 - sx]))
+        union = int(np.count_nonzero(m)) + st['s_area'] - inter
+        return inter / union if union else 0.0
+
+    @staticmethod
+    def _full_rqi(fr: _Frame, model: np.ndarray) -> float:
+        """Full-resolution RQI of a rendered (whole-image) model mask against the frame's silhouette."""
+        x0, y0, w, h = fr.stats['roi']
+        inter = int(np.count_nonzero(model[y0:y0 + h, x0:x0 + w] & fr.stats['crop']))
+        union = int(np.count_nonzero(model)) + fr.stats['area'] - inter
         return inter / union if union else 0.0
 
     # -- cycle bookkeeping ---------------------------------------------------------------------------
@@ -687,6 +830,8 @@ class GaitFitter:
             else:
                 half = 0
             phase = (self._phase0 + 0.5 * half) % 1.0
+            if not self._kfs and self.config.hold_for_first_search and self.config.search_budget > 0:
+                self._warmup = True
             self._kfs.append(_KeyFrame(int(kf.frame_index), int(kf.stamp_ns), half, phase,
                                        'r' if phase < 0.25 else 'l'))
             last = kf.stamp_ns
@@ -828,30 +973,66 @@ class GaitFitter:
 
     # -- key-frame preparation -------------------------------------------------------------------------
     def _prepare(self) -> None:
-        """Bring the key-frame records (height, feet, step) and the factors up to date."""
+        """Bring the key-frame records (height, feet, step) up to date and queue the searches they need.
+
+        The searches themselves (leg assignment, silhouette kappa, key instants, factors) are generators run
+        by :meth:`_run_jobs` within ``search_budget`` renders per step; each applies its result when it ends.
+        """
         if not self._kf_dirty:
             return
         self._kf_dirty = False
-        new_kf = getattr(self, '_new_kf', False)
-        self._new_kf = False
         self._half_period = self._current_half_period()
         yaw = self._yaw()
         if not self._assigned:
             self._assign_legs(yaw)
+            if not self._assigned:
+                return  # the assignment search applies the rest when it ends
+        new_kf = self._new_kf
+        self._new_kf = False
         self._update_feet(yaw)
         self._refine_times(redo=False)
-        if self.config.tune_factors and (new_kf or not self._searched) and \
-                (self.config.refine_online or not self._searched):
-            first = not self._searched
-            self._search_factors(full=first)
-            if first:
-                self._refine_times(redo=True)
+        c = self.config
+        if c.tune_factors and (new_kf or not self._searched) and (c.refine_online or not self._searched):
+            if self._factor_job_queued:
+                self._factor_job_wanted = self._factor_job_wanted or new_kf
+            else:
+                self._factor_job_queued = True
+                self._queue(2, self._factor_job(full=not self._searched))
 
-    def _update_feet(self, yaw: float) -> None:
+    def _run_jobs(self, budget: int) -> None:
+        """Advance the queued searches by ``budget`` RQI renders (0: run them all to the end)."""
+        start = self.stats['renders']
+        while self._jobs and (budget <= 0 or self.stats['renders'] - start < budget):
+            job = min(self._jobs, key=lambda j: (j[0], j[1]))  # placement first, then key instants, factors
+            try:
+                next(job[2])
+            except StopIteration:
+                self._jobs.remove(job)
+                self._prepare()
+
+    def _drop_kf_jobs(self) -> None:
+        for j in self._jobs:
+            j[2].close()
+        self._jobs.clear()
+        self._factor_job_queued = self._factor_job_wanted = self._assign_queued = False
+
+    def _queue(self, priority: int, job) -> None:
+        self._job_seq += 1
+        self._jobs.append([priority, self._job_seq, job])
+
+    def _mean_g(self, poses: list[tuple[_Frame, np.ndarray]], width: float | None = None):
+        """Mean RQI of ``(frame, pose)`` pairs, yielding after each render (poses computed beforehand)."""
+        tot = 0.0
+        for f, p in poses:
+            tot += self._rqi(f, p, width)
+            yield
+        return tot / max(1, len(poses))
+
+    def _update_feet(self, yaw: float, *, quick: bool = False) -> None:
         for _ in range(2):  # height <-> key-frame posture
             self._update_height()
             for i, kf in enumerate(self._kfs):
-                self._key_frame_feet(i, kf, yaw)
+                self._key_frame_feet(i, kf, yaw, quick=quick)
 
     def _set_phase0(self, phase0: float) -> None:
         """(Re)assign the legs: the first key frame remembered gets ``phase0``; derived data is recomputed."""
@@ -867,60 +1048,89 @@ class GaitFitter:
         (the first key frame has the right or the left leg leading) keep the one with the higher mean RQI over
         the buffered frames. In a lateral view they differ through perspective only -- the near leg is
         larger and its foot lower in the image (the far one a few pixels higher) -- which the RQI sees.
+        The poses of both hypotheses use the quick key-frame placement (feet extent of the mask).
         """
         c = self.config
         if c.leg_assignment == 'fixed' or not self._kfs:
             self._set_phase0(c.first_key_frame_phase)
             self._assigned = True
             return
-        frames = [f for f in self._window if f.valid][-2 * c.search_max_frames:][::-1][::2][::-1]
+        if not self._assign_queued:
+            self._assign_queued = True
+            self._queue(0, self._assign_job(yaw))
+
+    def _assign_job(self, yaw: float):
+        c = self.config
+        frames = [f for f in self._window if f.valid][-c.search_max_frames:][::-1][::c.search_subsample][::-1]
         if not frames:
             self._set_phase0(c.first_key_frame_phase)
-            return  # no mask yet: decide later
-        scores = []
-        for h in (c.first_key_frame_phase, (c.first_key_frame_phase + 0.5) % 1.0):
-            self._set_phase0(h)
-            self._update_feet(yaw)
-            scores.append(float(np.mean([self._rqi(f, self._pose_at(self._timing(f.stamp), f, self._knee,
-                                                                     self._shoulder, self._elbow)[0])
-                                         for f in frames])))
-            self.stats['assignment_evals'] += len(frames)
-        best = c.first_key_frame_phase if scores[0] >= scores[1] else (c.first_key_frame_phase + 0.5) % 1.0
-        self._set_phase0(best)
-        self.leg_assignment_scores = tuple(scores)
-        self._assigned = True
+            self._assign_queued = False
+            return  # no mask yet: decide at the next change
+        try:
+            hyps = (c.first_key_frame_phase, (c.first_key_frame_phase + 0.5) % 1.0)
+            poses = []
+            for h in hyps:
+                self._set_phase0(h)
+                self._update_feet(yaw, quick=True)
+                poses.append([(f, self._pose_at(self._timing(f.stamp), f, self._knee, self._shoulder, self._elbow)[0])
+                              for f in frames])
+            self._set_phase0(hyps[0])
+            scores = []
+            for ps in poses:
+                scores.append((yield from self._mean_g(ps)))
+                self.stats['assignment_evals'] += len(ps)
+            self._set_phase0(hyps[0] if scores[0] >= scores[1] else hyps[1])
+            self.leg_assignment_scores = tuple(scores)
+            self._assigned = True
+        finally:
+            self._assign_queued = False
+            self._kf_dirty = True
 
     def _refine_times(self, *, redo: bool) -> None:
         """Sub-frame key instants: shift each key frame's time to maximise the RQI of the frames around it.
 
         Key frames come as whole frames (the valley frame), up to half a frame or more from the true double
         support; with a planted foot a phase error moves the whole body, so it matters at low frame rates.
-        Golden-section over +-``key_frame_time_range_s`` on the frames within ``key_frame_time_window`` half periods.
+        Golden-section over +-``key_frame_time_range_s`` on the frames within ``key_frame_time_window`` half
+        periods (queued as a search per key frame once its frames have come, ``redo``: all again).
         """
         c = self.config
         if c.key_frame_time_range_s <= 0:
             return
         latest = self._window[-1].stamp if self._window else 0
         for kf in self._kfs:
-            if kf.time_refined and not redo:
+            if kf.time_pending or (kf.time_refined and not redo):
                 continue
             complete = latest >= kf.stamp + c.key_frame_time_window * self._half_period * 1e9
             if not complete and not redo:
                 continue  # wait for the frames after it
-            near = self._near_frames(kf)
-            if not near:
-                continue
+            kf.time_pending = True
+            self._queue(1, self._time_job(kf))
 
-            def f_t(d: float, kf: _KeyFrame = kf, near: list[_Frame] = near) -> float:
+    def _time_job(self, kf: _KeyFrame):
+        c = self.config
+        try:
+            near = self._near_frames(kf)[::-1][::c.search_subsample][::-1]
+            if not near or kf not in self._kfs:
+                return
+            latest = self._window[-1].stamp
+            complete = latest >= kf.stamp + c.key_frame_time_window * self._half_period * 1e9
+            knee, sh, el = self._knee, self._shoulder, self._elbow
+
+            def f_t(d: float):
+                old = kf.t
                 kf.t = kf.stamp + int(round(d * 1e9))
+                poses = [(f, self._pose_at(self._timing(f.stamp), f, knee, sh, el)[0]) for f in near]
+                kf.t = old
                 self.stats['time_evals'] += 1
-                return float(np.mean([self._rqi(f, self._pose_at(self._timing(f.stamp), f, self._knee, self._shoulder,
-                                                                  self._elbow)[0]) for f in near]))
+                return (yield from self._mean_g(poses))
 
             r = c.key_frame_time_range_s
-            d, _, _ = golden_max(f_t, -r, r, r / 20)
+            d, _, _ = yield from _drive_g(golden_ask(-r, r, r / 20), f_t)
             kf.t = kf.stamp + int(round(d * 1e9))
             kf.time_refined = complete
+        finally:
+            kf.time_pending = False
 
     def _window_frame(self, index: int) -> _Frame | None:
         for f in reversed(self._window):
@@ -1005,7 +1215,7 @@ class GaitFitter:
                 lead = fp
         return trail, lead
 
-    def _key_frame_feet(self, i: int, kf: _KeyFrame, yaw: float) -> None:
+    def _key_frame_feet(self, i: int, kf: _KeyFrame, yaw: float, *, quick: bool = False) -> None:
         """Leading / trailing sole points and step length of key frame ``kf`` (footprints or silhouette)."""
         if kf.source == 'footprints':
             return
@@ -1022,7 +1232,9 @@ class GaitFitter:
                 kf.step_m, kf.lead_xy, kf.trail_xy = step, lead, trail
                 kf.source = 'footprints'
                 return
-        if kf.source == 'silhouette' and not (trail is not None and kf.trail_xy is None):
+        if kf.sil_pending or (kf.source == 'silhouette' and not (trail is not None and kf.trail_xy is None)):
+            return
+        if kf.source == 'quick' and quick:
             return
         fr = self._window_frame(kf.index)
         if fr is None:
@@ -1033,7 +1245,10 @@ class GaitFitter:
                 kf.lead_xy = kf.trail_xy + kf.step_m * u
                 kf.source = 'predicted'
             return
-        self._fit_kf_silhouette(fr, kf, yaw, trail)
+        setup = self._kf_silhouette_start(fr, kf, yaw, trail)
+        if setup is not None and not quick:
+            kf.sil_pending = True
+            self._queue(0, self._kf_silhouette_job(fr, kf, yaw, *setup))
 
     def _kf_pose(self, kf: _KeyFrame, kappa: float, yaw: float, trail: np.ndarray | None, x_mid: float,
                  depth_root: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -1055,18 +1270,18 @@ class GaitFitter:
         pose = np.concatenate([[root_xy[0], root_xy[1], root_z, yaw], a])
         return pose, root_xy + w[li], root_xy + w[ti]
 
-    def _fit_kf_silhouette(self, fr: _Frame, kf: _KeyFrame, yaw: float, trail: np.ndarray | None) -> None:
-        """Step of key frame ``kf`` from its silhouette: the kappa that maximises the RQI."""
+    def _kf_silhouette_start(self, fr: _Frame, kf: _KeyFrame, yaw: float, trail: np.ndarray | None):
+        """Quick step of key frame ``kf`` from the extent of the mask's feet region (source 'quick'), the
+        starting point of the RQI search; returns ``(trail, x_mid, depth_root, kappa0)`` or None."""
         cam, b, st = self.camera, self.body, fr.stats
         foot = cam.floor_point(np.array([st['feet_u'], st['bottom_v']]))
         if not np.all(np.isfinite(foot)):
-            return
+            return None
         line = self._line_y()
         depth_root = float(foot[1] + b.hip_width_m / 2) if line is None else line
         if trail is not None and abs(trail[1] - (depth_root - b.hip_width_m / 2)) > 0.5:
             trail = None  # footprint inconsistent with the silhouette
         lo, hi = self.config.kappa_min, self.config.kappa_max
-        tol = self.config.search_tol
         # initial guess from the extent of the feet region: trailing heel .. leading toe
         ends = cam.plane_point(np.array([[st['feet_lo_u'], st['bottom_v']], [st['feet_hi_u'], st['bottom_v']]]),
                                depth_root - b.hip_width_m / 2)
@@ -1078,59 +1293,76 @@ class GaitFitter:
             else 1.0
         if not math.isfinite(x_mid):
             x_mid = float(foot[0])
-
-        def f_kappa(k: float) -> float:
-            self.stats['kappa_evals'] += 1
-            return self._rqi(fr, self._kf_pose(kf, k, yaw, trail, x_mid, depth_root)[0])
-
-        if trail is not None:
-            kappa, _, _ = golden_max(f_kappa, lo, hi, tol)
-        else:  # kappa and the horizontal position together
-            def f2(x: np.ndarray) -> float:
-                self.stats['kappa_evals'] += 1
-                return self._rqi(fr, self._kf_pose(kf, float(x[0]), yaw, None, float(x[1]), depth_root)[0])
-
-            x, _, _ = nelder_mead_max(f2, np.array([k0, x_mid]), np.array([0.15, 0.04]),
-                                      np.array([lo, x_mid - 0.25]), np.array([hi, x_mid + 0.25]),
-                                      max_evals=60, xtol=0.004)
-            kappa, x_mid = float(x[0]), float(x[1])
-        _, lead_xy, trail_xy = self._kf_pose(kf, kappa, yaw, trail, x_mid, depth_root)
-        kf.step_m = self._step_for_kappa(kappa, self._knee)
+        _, lead_xy, trail_xy = self._kf_pose(kf, k0, yaw, trail, x_mid, depth_root)
+        kf.step_m = self._step_for_kappa(k0, self._knee)
         kf.lead_xy, kf.trail_xy = lead_xy, trail_xy
-        kf.source = 'silhouette'
-        c = self.config
-        near = self._near_frames(kf)
-        if c.key_frame_time_range_s <= 0 or len(near) < 2:
-            return
-        # joint refinement over the frames around the key frame: kappa, time (and position if unanchored)
-        u = np.array([math.cos(yaw), math.sin(yaw)])
-        r = c.key_frame_time_range_s
-        mid = 0.5 * (lead_xy + trail_xy)
+        kf.source = 'quick'
+        return trail, x_mid, depth_root, k0
 
-        def apply(x: np.ndarray) -> None:
-            step = self._step_for_kappa(float(x[0]), self._knee)
-            kf.step_m = step
-            kf.t = kf.stamp + int(round(float(x[1]) * 1e9))
+    def _kf_silhouette_job(self, fr: _Frame, kf: _KeyFrame, yaw: float, trail: np.ndarray | None, x_mid: float,
+                           depth_root: float, k0: float):
+        """Step of key frame ``kf`` from its silhouette: the kappa that maximises the RQI (a queued search)."""
+        try:
+            c = self.config
+            lo, hi = c.kappa_min, c.kappa_max
+
+            def f_kappa(k: float):
+                self.stats['kappa_evals'] += 1
+                return (yield from self._mean_g([(fr, self._kf_pose(kf, k, yaw, trail, x_mid, depth_root)[0])]))
+
             if trail is not None:
-                kf.trail_xy, kf.lead_xy = trail, trail + step * u
-            else:
-                m = mid + float(x[2]) * u
-                kf.trail_xy, kf.lead_xy = m - 0.5 * step * u, m + 0.5 * step * u
+                kappa, _, _ = yield from _drive_g(golden_ask(lo, hi, c.search_tol), f_kappa)
+            else:  # kappa and the horizontal position together
+                def f2(x: np.ndarray):
+                    self.stats['kappa_evals'] += 1
+                    return (yield from self._mean_g([(fr, self._kf_pose(kf, float(x[0]), yaw, None, float(x[1]),
+                                                                        depth_root)[0])]))
 
-        def f3(x: np.ndarray) -> float:
-            apply(x)
-            self.stats['kappa_evals'] += 1
-            return float(np.mean([self._rqi(f, self._pose_at(self._timing(f.stamp), f, self._knee, self._shoulder,
-                                                              self._elbow)[0]) for f in near]))
+                x, _, _ = yield from _drive_g(nelder_mead_ask(np.array([k0, x_mid]), np.array([0.15, 0.04]),
+                                                              np.array([lo, x_mid - 0.25]), np.array([hi, x_mid + 0.25]),
+                                                              max_evals=c.kappa_max_evals, xtol=0.004), f2)
+                kappa, x_mid = float(x[0]), float(x[1])
+            _, lead_xy, trail_xy = self._kf_pose(kf, kappa, yaw, trail, x_mid, depth_root)
+            best = (self._step_for_kappa(kappa, self._knee), kf.t, trail_xy, lead_xy)
+            near = self._near_frames(kf)[::-1][::c.search_subsample][::-1]
+            if c.key_frame_time_range_s > 0 and len(near) >= 2:
+                # joint refinement over the frames around the key frame: kappa, time (and position if unanchored)
+                u = np.array([math.cos(yaw), math.sin(yaw)])
+                r = c.key_frame_time_range_s
+                mid = 0.5 * (lead_xy + trail_xy)
 
-        if trail is not None:
-            x0, st0 = np.array([kappa, 0.0]), np.array([0.08, r / 2])
-            lo_, hi_ = np.array([lo, -r]), np.array([hi, r])
-        else:
-            x0, st0 = np.array([kappa, 0.0, 0.0]), np.array([0.08, r / 2, 0.02])
-            lo_, hi_ = np.array([lo, -r, -0.1]), np.array([hi, r, 0.1])
-        x, _, _ = nelder_mead_max(f3, x0, st0, lo_, hi_, max_evals=20 * x0.size, xtol=0.003)
-        apply(x)
+                def state_of(x: np.ndarray) -> tuple:
+                    step = self._step_for_kappa(float(x[0]), self._knee)
+                    t = kf.stamp + int(round(float(x[1]) * 1e9))
+                    if trail is not None:
+                        return step, t, trail, trail + step * u
+                    m = mid + float(x[2]) * u
+                    return step, t, m - 0.5 * step * u, m + 0.5 * step * u
+
+                def f3(x: np.ndarray):
+                    old = (kf.step_m, kf.t, kf.trail_xy, kf.lead_xy)
+                    kf.step_m, kf.t, kf.trail_xy, kf.lead_xy = state_of(x)
+                    poses = [(f, self._pose_at(self._timing(f.stamp), f, self._knee, self._shoulder, self._elbow)[0])
+                             for f in near]
+                    kf.step_m, kf.t, kf.trail_xy, kf.lead_xy = old
+                    self.stats['kappa_evals'] += 1
+                    return (yield from self._mean_g(poses))
+
+                if trail is not None:
+                    x0, st0 = np.array([kappa, 0.0]), np.array([0.08, r / 2])
+                    lo_, hi_ = np.array([lo, -r]), np.array([hi, r])
+                else:
+                    x0, st0 = np.array([kappa, 0.0, 0.0]), np.array([0.08, r / 2, 0.02])
+                    lo_, hi_ = np.array([lo, -r, -0.1]), np.array([hi, r, 0.1])
+                x, _, _ = yield from _drive_g(nelder_mead_ask(x0, st0, lo_, hi_, max_evals=c.kappa_max_evals // 4 * x0.size,
+                                                              xtol=0.003), f3)
+                best = state_of(x)
+            if kf.source == 'quick' and kf in self._kfs:  # not replaced by footprints meanwhile
+                kf.step_m, kf.t, kf.trail_xy, kf.lead_xy = best
+                kf.source = 'silhouette'
+                self._kf_dirty = True
+        finally:
+            kf.sil_pending = False
 
     def _near_frames(self, kf: _KeyFrame) -> list[_Frame]:
         w = self.config.key_frame_time_window * self._half_period * 1e9
@@ -1261,6 +1493,7 @@ class GaitFitter:
                 detail = f'phase_offset={x[0]:.3f} position_offset_m={x[1]:.3f}'
         model = self.renderer.render(pose)
         self.stats['renders'] += 1
+        q = self._full_rqi(fr, model)
         return FitResult(fr.index, fr.stamp, True, 'none', detail, tm['timing'], pose, model, q, tm['phase_abs'] % 1.0,
                          kappa, self._knee, self._shoulder, self._elbow, tm['prev'], tm['next'], self._height)
 
@@ -1274,72 +1507,90 @@ class GaitFitter:
         cand = cand[::-1][::self.config.search_subsample][:self.config.search_max_frames][::-1]
         return [(f, self._timing(f.stamp)) for f in cand]
 
-    def _mean_rqi(self, frames: list[tuple[_Frame, dict]], knee: float, shoulder: float, elbow: float) -> float:
-        return float(np.mean([self._rqi(f, self._pose_at(tm, f, knee, shoulder, elbow)[0]) for f, tm in frames]))
+    def _factor_job(self, *, full: bool):
+        """Width, knee, then shoulder + elbow factors by RQI over the search frames (a queued search).
 
-    def _search_factors(self, *, full: bool) -> None:
+        The factors apply when it ends. Later (online) refinements search within +-span of the current
+        values; each factor's span shrinks to ``3 x`` its last change (at least ``refine_span_min``).
+        """
         c = self.config
-        frames = self._search_frames()
-        if not frames:
-            return
-        self.stats['searches'] += 1
-        span = c.refine_span if (not full and c.refine_span > 0) else None
+        first = not self._searched
+        try:
+            frames = self._search_frames()
+            if not frames:
+                return
+            self.stats['searches'] += 1
+            width, knee, sh, el = self._width, self._knee, self._shoulder, self._elbow
+            if full or c.refine_span <= 0:
+                spans = None
+            else:
+                spans = self._spans
 
-        def bracket(v: float, lo: float, hi: float) -> tuple[float, float]:
-            if span is None:
-                return lo, hi
-            return max(lo, v - span), min(hi, v + span)
+            def bracket(name: str, v: float, lo: float, hi: float, scale: float = 1.0) -> tuple[float, float]:
+                if spans is None:
+                    return lo, hi
+                return max(lo, v - scale * spans[name]), min(hi, v + scale * spans[name])
 
-        def f_knee(k: float) -> float:
-            self.stats['knee_evals'] += 1
-            return self._mean_rqi(frames, k, self._shoulder, self._elbow)
+            def ev(knee: float, sh: float, el: float, width: float):
+                poses = [(f, self._pose_at(tm, f, knee, sh, el)[0]) for f, tm in frames]
+                return (yield from self._mean_g(poses, width))
 
-        if c.tune_width:
-            def f_width(w: float) -> float:
+            def f_width(w: float):
                 self.stats['width_evals'] += 1
-                self._width = w
-                return self._mean_rqi(frames, self._knee, self._shoulder, self._elbow)
+                return (yield from ev(knee, sh, el, w))
 
-            w_span = None if span is None else 0.5 * span
-            lo_w, hi_w = (c.width_min, c.width_max) if w_span is None else \
-                (max(c.width_min, self._width - w_span), min(c.width_max, self._width + w_span))
-            self._width, _, _ = golden_max(f_width, lo_w, hi_w, c.search_tol)
-        self._knee, _, _ = golden_max(f_knee, *bracket(self._knee, c.knee_min, c.knee_max), c.search_tol)
-        lo = np.array([c.shoulder_min, c.elbow_min])
-        hi = np.array([c.shoulder_max, c.elbow_max])
-        if span is not None:
-            lo = np.maximum(lo, np.array([self._shoulder, self._elbow]) - span)
-            hi = np.minimum(hi, np.array([self._shoulder, self._elbow]) + span)
-        x, _ = self._arm_search(frames, lo, hi)
-        self._shoulder, self._elbow = float(x[0]), float(x[1])
-        self._searched = True
+            def f_knee(k: float):
+                self.stats['knee_evals'] += 1
+                return (yield from ev(k, sh, el, width))
 
-    def _arm_search(self, frames, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, float]:
-        c = self.config
-        knee = self._knee
+            def f_arm(x: np.ndarray):
+                self.stats['arm_evals'] += 1
+                return (yield from ev(knee, float(x[0]), float(x[1]), width))
 
-        def f(x: np.ndarray) -> float:
-            self.stats['arm_evals'] += 1
-            return self._mean_rqi(frames, knee, float(x[0]), float(x[1]))
-
-        x0 = np.clip(np.array([self._shoulder, self._elbow]), lo, hi)
-        if c.arm_search == 'nelder_mead':
-            x, v, _ = nelder_mead_max(f, x0, 0.25 * (hi - lo), lo, hi, max_evals=c.arm_max_evals, xtol=c.search_tol)
-            return x, v
-        if c.arm_search == 'coordinate':
-            x, v = x0.copy(), -1.0
-            for _ in range(2):
-                x[0], v, _ = golden_max(lambda s: f(np.array([s, x[1]])), lo[0], hi[0], c.search_tol)
-                x[1], v, _ = golden_max(lambda e: f(np.array([x[0], e])), lo[1], hi[1], c.search_tol)
-            return x, v
-        n = max(2, int(math.sqrt(c.arm_max_evals)))
-        best = (x0, -1.0)
-        for s in np.linspace(lo[0], hi[0], n):
-            for e in np.linspace(lo[1], hi[1], n):
-                v = f(np.array([s, e]))
-                if v > best[1]:
-                    best = (np.array([s, e]), v)
-        return best
+            if c.tune_width:
+                width, _, _ = yield from _drive_g(golden_ask(*bracket('width', width, c.width_min, c.width_max, 0.5),
+                                                             c.search_tol), f_width)
+            knee, _, _ = yield from _drive_g(golden_ask(*bracket('knee', knee, c.knee_min, c.knee_max), c.search_tol),
+                                             f_knee)
+            lo = np.array([c.shoulder_min, c.elbow_min])
+            hi = np.array([c.shoulder_max, c.elbow_max])
+            if spans is not None:
+                lo = np.maximum(lo, np.array([sh - spans['shoulder'], el - spans['elbow']]))
+                hi = np.minimum(hi, np.array([sh + spans['shoulder'], el + spans['elbow']]))
+            x0 = np.clip(np.array([sh, el]), lo, hi)
+            if c.arm_search == 'nelder_mead':
+                x, _, _ = yield from _drive_g(nelder_mead_ask(x0, 0.25 * (hi - lo), lo, hi, max_evals=c.arm_max_evals,
+                                                              xtol=c.search_tol), f_arm)
+            elif c.arm_search == 'coordinate':
+                x = x0.copy()
+                for _ in range(2):
+                    x[0], _, _ = yield from _drive_g(golden_ask(lo[0], hi[0], c.search_tol),
+                                                     lambda s, x=x: f_arm(np.array([s, x[1]])))
+                    x[1], _, _ = yield from _drive_g(golden_ask(lo[1], hi[1], c.search_tol),
+                                                     lambda e, x=x: f_arm(np.array([x[0], e])))
+            else:
+                n = max(2, int(math.sqrt(c.arm_max_evals)))
+                best = (x0, -1.0)
+                for s_ in np.linspace(lo[0], hi[0], n):
+                    for e_ in np.linspace(lo[1], hi[1], n):
+                        v = yield from f_arm(np.array([s_, e_]))
+                        if v > best[1]:
+                            best = (np.array([s_, e_]), v)
+                x = best[0]
+            new = {'width': width, 'knee': knee, 'shoulder': float(x[0]), 'elbow': float(x[1])}
+            old = {'width': self._width, 'knee': self._knee, 'shoulder': self._shoulder, 'elbow': self._elbow}
+            self._spans = {k: c.refine_span if first else
+                           min(c.refine_span, max(c.refine_span_min, 3.0 * abs(new[k] - old[k]))) for k in new}
+            self._width, self._knee, self._shoulder, self._elbow = width, knee, new['shoulder'], new['elbow']
+            self._searched = True
+            if first:
+                self._refine_times(redo=True)
+        finally:
+            self._factor_job_queued = False
+        if self._factor_job_wanted:  # a key frame came while this search ran: refine again
+            self._factor_job_wanted = False
+            self._factor_job_queued = True
+            self._queue(2, self._factor_job(full=False))
 
     # -- per-frame baseline ----------------------------------------------------------------------------
     def _fit_per_frame(self, fr: _Frame) -> FitResult:
@@ -1382,6 +1633,7 @@ class GaitFitter:
         self._pf_state, self._pf_frame, self._pf_yaw = best, fr, yaw
         pose = pose_of(best)
         model = self.renderer.render(pose)
+        q = self._full_rqi(fr, model)
         return FitResult(fr.index, fr.stamp, True, 'none', f'evaluations={evals}', TIMING_PER_FRAME, pose, model, q,
                          math.nan, math.nan, math.nan, math.nan, math.nan, -1, -1, self._height)
 

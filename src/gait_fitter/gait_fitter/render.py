@@ -208,6 +208,33 @@ class SilhouetteRenderer:
         """Same as ``render(pose, roi=roi)``."""
         return self.render(pose, roi=roi)
 
+    def render_in_box(self, pose: np.ndarray, *, margin_px: int = 1) -> tuple[np.ndarray, int, int]:
+        """Silhouette inside the body's own bounding box (one projection for box and hulls; for RQI searches).
+
+        Same pixels as :meth:`render` with ``roi=bbox(pose, margin_px=margin_px)``.
+
+        Returns
+        -------
+        mask : (h, w) bool array
+        x0, y0 : int
+            Image pixel (column, row) of ``mask[0, 0]``; the box may extend beyond the image.
+        """
+        uv, z = self.project(pose)
+        ok = z > MIN_DEPTH_M
+        if not ok.any():
+            return np.zeros((1, 1), bool), 0, 0
+        u, v = uv[..., 0][ok], uv[..., 1][ok]
+        x0, y0 = int(np.floor(u.min())) - margin_px, int(np.floor(v.min())) - margin_px
+        w, h = max(1, int(np.ceil(u.max())) + margin_px - x0), max(1, int(np.ceil(v.max())) + margin_px - y0)
+        hulls = self._hulls(uv, z, _INSET_PX)
+        off = np.array([x0 + 0.5, y0 + 0.5])
+        img = np.zeros((h, w), np.uint8)
+        for hull in hulls:
+            if hull is not None:
+                cv2.fillConvexPoly(img, np.rint((hull - off) * _SCALE).astype(np.int32), 1, lineType=cv2.LINE_8,
+                                   shift=_SHIFT)
+        return img.view(bool), x0, y0
+
     def render_labels(self, pose: np.ndarray, *, roi: tuple[int, int, int, int] | None = None) -> np.ndarray:
         """Part-label image: 0 background, ``k`` for part ``PART_NAMES[k - 1]`` (1..16).
 

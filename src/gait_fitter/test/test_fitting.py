@@ -92,6 +92,7 @@ def _iou(res, masks):
     ('knee_max', 0.1), ('arm_search', 'random'), ('first_key_frame_phase', 0.25), ('search_subsample', 0),
     ('default_height_m', math.nan), ('kappa_blend', 'cubic'), ('footprint_foot_fraction', 1.5),
     ('leg_assignment', 'left'), ('width_min', 2.0), ('phase_search', 0.5), ('position_search_m', -0.1),
+    ('search_budget', -1), ('rqi_downsample', 0), ('rqi_samples', (1, 3)),
 ])
 def test_config_rejects_bad_values_naming_the_field(field, value):
     with pytest.raises(ConfigError, match=field):
@@ -195,14 +196,17 @@ def test_leg_assignment_auto_picks_the_right_leg(start_phase):
     fixed = GaitFitter(FitterConfig(leg_assignment='fixed', first_key_frame_phase=float(walk.key_frame_phases[0] % 1),
                                     footprint_foot_fraction=cfg.footprint_foot_fraction, tune_factors=False), CAM)
     res_fixed = _run(fixed, _inputs(walk, masks))
-    assert [r.phase for r in res] == pytest.approx([r.phase for r in res_fixed], abs=0.01)
+    # same legs (a mirrored assignment differs by 0.5); the budgeted searches end at different steps with the
+    # extra assignment search, so the refined key instants may differ by a few ms
+    assert [r.phase for r in res] == pytest.approx([r.phase for r in res_fixed], abs=0.02)
 
 
 def test_frames_before_first_key_frame_are_held_then_released():
     walk, masks = _walk()
     inputs = _inputs(walk, masks)
     first_kf = int(walk.key_frame_indices[0])
-    fitter = GaitFitter(_config(walk, tune_factors=False), CAM)
+    # search_budget=0: the key frame's searches finish inside its step, so nothing is held after it
+    fitter = GaitFitter(_config(walk, tune_factors=False, search_budget=0), CAM)
     released = []
     for n, inp in enumerate(inputs):
         out = fitter.step(inp)
@@ -362,3 +366,24 @@ def test_per_frame_mode_one_result_per_frame_and_improves():
     assert all(r.timing == TIMING_PER_FRAME for r in fitted)
     assert np.mean([r.rqi for r in fitted]) > 0.6
     assert all(r.rqi == pytest.approx(rqi(r.model_mask, masks[r.frame_index]), abs=0.02) for r in fitted)
+
+
+def test_key_frame_searches_are_budgeted_per_step():
+    """No step() runs a whole key-frame search: at most search_budget search renders, plus the correction
+    and the output render of each released frame; the search results are the same as offline (deterministic)."""
+    walk, masks = _walk(kappa=1.1)
+    cfg = _config(walk)
+    fitter = GaitFitter(cfg, CAM)
+    per_step = []
+    res = []
+    for inp in _inputs(walk, masks):
+        n0 = fitter.stats['renders']
+        out = fitter.step(inp)
+        res += out
+        per_step.append((fitter.stats['renders'] - n0, len(out)))
+    res += fitter.flush()
+    assert [r.frame_index for r in res] == list(range(walk.n_frames))
+    assert fitter.stats['searches'] >= 2
+    for renders, released in per_step:
+        assert renders <= cfg.search_budget + released * (cfg.correction_max_evals + 1)
+    assert np.mean(_iou(res, masks)) >= 0.8

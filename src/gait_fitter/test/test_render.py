@@ -154,3 +154,14 @@ def test_render_timing_report(capsys):
         sub = (time.perf_counter() - t0) / n
         with capsys.disabled():
             print(f'\nrender {w}x{h}: full {full * 1e3:.2f} ms, roi {roi[2]}x{roi[3]} {sub * 1e3:.2f} ms')
+
+
+def test_render_in_box_matches_render_with_bbox_roi():
+    cam = CameraModel.default(320, 240)
+    r = SilhouetteRenderer(BODY, cam)
+    a = MotionModel.load().angles(0.3)
+    pose = np.r_[0.3, 5.0, 0.9, 0.0, a]
+    m, x0, y0 = r.render_in_box(pose)
+    assert (x0, y0, m.shape[1], m.shape[0]) == r.bbox(pose, margin_px=1)
+    assert np.array_equal(m, r.render(pose, roi=(x0, y0, m.shape[1], m.shape[0])))
+    assert m.sum() == r.render(pose).sum()

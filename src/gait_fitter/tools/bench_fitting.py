@@ -12,6 +12,7 @@ from a stand-in detector (local maxima of the feet-region width = double support
 from __future__ import annotations
 
 import argparse
+import ast
 import time
 from pathlib import Path
 
@@ -46,15 +47,6 @@ def synthetic_inputs(walk, cam, masks, lag: int, footprints: bool):
         yield FitInput(n, int(stamps[n]), masks[n], CycleInfo(kfs, fpi, None))
 
 
-def run(fitter, inputs):
-    t0 = time.process_time()
-    res = []
-    for inp in inputs:
-        res += fitter.step(inp)
-    res += fitter.flush()
-    return res, time.process_time() - t0
-
-
 def mirrored(pose):
     """The same pose with the legs / arms swapped (the lateral left-right ambiguity)."""
     p = pose.copy()
@@ -63,44 +55,93 @@ def mirrored(pose):
     return p
 
 
+def load_fitting(path: str):
+    """A GaitFitter module from a file (e.g. an older fitting.py: ``git show HEAD~1:.../fitting.py > /tmp/f.py``)."""
+    import importlib.util
+    import sys
+
+    spec = importlib.util.spec_from_file_location('fitting_compare', path)
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules['fitting_compare'] = mod
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def score(res, walk, masks):
+    ok = [x for x in res if x.fitted]
+    P = np.array([x.pose for x in ok])
+    G = walk.poses[[x.frame_index for x in ok]]
+    e1 = np.sqrt(np.mean((P - G) ** 2, axis=0))
+    e2 = np.sqrt(np.mean((mirrored(P) - G) ** 2, axis=0))
+    err = e1 if e1[4:].sum() <= e2[4:].sum() else e2
+    iou = float(np.mean([rqi(x.model_mask, masks[x.frame_index]) for x in ok]))
+    return err, iou, len(ok)
+
+
+def run_timed(fitter, inputs):
+    """Results, total CPU (s) and the CPU of the slowest single step() call (s; flush() at the end excluded)."""
+    res, worst, t_all = [], 0.0, time.process_time()
+    for inp in inputs:
+        t0 = time.process_time()
+        res += fitter.step(inp)
+        worst = max(worst, time.process_time() - t0)
+    res += fitter.flush()
+    return res, time.process_time() - t_all, worst
+
+
 def report_synthetic(args) -> None:
     cam = CameraModel.default(args.width, args.height)
-    print(f'== synthetic: {args.width}x{args.height}, {args.frames} frames at 25 fps, depth 5 m, lag {args.lag}')
-    for case in CASES:
+    print(f'== synthetic: {args.width}x{args.height}, {args.frames} frames at 25 fps, depth 5 m, lag {args.lag}; '
+          'CPU per frame (mean / worst step), RMSE hip/knee/shoulder/elbow [deg] (max of l/r), IoU')
+    paper = dict(key_frame_time_range_s=0.0, phase_search=0.0, position_search_m=0.0, tune_width=False)
+    untuned = dict(paper, tune_factors=False)
+    variants = [('keyframe', None, {}), ('keyframe/paper-only', None, paper),
+                ('untuned prior', None, untuned)]
+    if args.per_frame:
+        variants.append(('per_frame', None, dict(mode='per_frame')))
+    if args.compare:
+        variants.append(('keyframe [compare]', load_fitting(args.compare), {}))
+    for v in args.variant:
+        name, _, kv = v.partition(':')
+        kw = {}
+        for item in filter(None, kv.split(';')):
+            k, _, val = item.partition('=')
+            kw[k] = ast.literal_eval(val)
+        variants.append((name, None, kw))
+    total = {}
+    for ci, case in enumerate(CASES):
+        if args.cases and ci not in args.cases:
+            continue
         walk = synthesize_walk(n_frames=args.frames, fps=25.0, height_m=1.75, depth_y_m=5.0, **case)
         r = SilhouetteRenderer(walk.body, cam)
         masks = [r.render(p) for p in walk.poses]
-        print(f'-- case {case}')
-        paper = dict(key_frame_time_range_s=0.0, phase_search=0.0, position_search_m=0.0, tune_width=False)
-        variants = [('keyframe', dict()), ('keyframe/no-footprints', dict()), ('keyframe/paper-only', paper),
-                    ('keyframe/no-time-refine', dict(key_frame_time_range_s=0.0)),
-                    ('keyframe/coordinate', dict(arm_search='coordinate')),
-                    ('keyframe/grid', dict(arm_search='grid', arm_max_evals=49))]
-        if args.per_frame:
-            variants.append(('per_frame', dict(mode='per_frame')))
-        for name, kw in variants:
-            cfg = FitterConfig(footprint_foot_fraction=walk.body.heel_m / walk.body.foot_length_m, **kw)
-            fitter = GaitFitter(cfg, cam)
-            res, cpu = run(fitter, synthetic_inputs(walk, cam, masks, args.lag, 'no-footprints' not in name))
-            ok = [x for x in res if x.fitted]
-            P = np.array([x.pose for x in ok])
-            G = walk.poses[[x.frame_index for x in ok]]
-            e1 = np.sqrt(np.mean((P - G) ** 2, axis=0))
-            e2 = np.sqrt(np.mean((mirrored(P) - G) ** 2, axis=0))
-            err = e1 if e1[4:].sum() <= e2[4:].sum() else e2
-            iou = np.mean([rqi(x.model_mask, masks[x.frame_index]) for x in ok])
-            st = fitter.stats
-            print(f'  {name:24s} cpu/frame {1e3 * cpu / len(res):7.1f} ms  IoU {iou:.3f}  fitted {len(ok)}/{len(res)}'
-                  f'  factors knee/sh/el {fitter.factors[0]:.2f}/{fitter.factors[1]:.2f}/{fitter.factors[2]:.2f}')
-            print(f'  {"":24s} RMSE torso xyz [m] {np.round(err[:3], 3)}  hips {np.round(err[4:6], 3)} knees '
-                  f'{np.round(err[6:8], 3)} shoulders {np.round(err[8:10], 3)} elbows {np.round(err[10:12], 3)} [rad]')
-            if name.startswith('keyframe'):
-                kk = ', '.join(f'{k:.3f}({s[0]})' for _, k, s in fitter.key_frame_kappas())
-                print(f'  {"":24s} evals: knee {st["knee_evals"]} arms {st["arm_evals"]} in {st["searches"]} '
-                      f'searches, kappa {st["kappa_evals"]}, time {st["time_evals"]}, renders {st["renders"]}; '
-                      f'kappas {kk}; height {fitter.person_height_m:.3f}')
-            else:
-                print(f'  {"":24s} evals {st["per_frame_evals"]} ({st["per_frame_evals"] / max(1, len(ok)):.0f}/frame)')
+        print(f'-- case {ci}: {case}')
+        for name, mod, kw in variants:
+            fit_mod = mod or __import__('gait_fitter.fitting', fromlist=['x'])
+            cfg = fit_mod.FitterConfig(footprint_foot_fraction=walk.body.heel_m / walk.body.foot_length_m, **kw)
+            fitter = fit_mod.GaitFitter(cfg, cam)
+            inputs = [fit_mod.FitInput(i.frame_index, i.stamp_ns, i.mask, fit_mod.CycleInfo(
+                tuple(fit_mod.KeyFrameInfo(k.frame_index, k.stamp_ns) for k in i.cycle.key_frames),
+                tuple(fit_mod.FootprintInfo(f.peak_frame_index, f.stamp_ns, f.image_point, f.first_frame_index,
+                                            f.last_frame_index, f.floor_xy) for f in i.cycle.footprints), None))
+                for i in synthetic_inputs(walk, cam, masks, args.lag, True)]
+            res, cpu, worst = run_timed(fitter, inputs)
+            err, iou, n_ok = score(res, walk, masks)
+            deg = np.degrees(err)
+            row = (1e3 * cpu / len(res), 1e3 * worst, deg[4:6].max(), deg[6:8].max(), deg[8:10].max(),
+                   deg[10:12].max(), iou)
+            total.setdefault(name, []).append(row)
+            print(f'  {name:22s} cpu {row[0]:7.1f} ms/frame (worst step {row[1]:6.0f} ms)  hip {row[2]:4.1f} knee '
+                  f'{row[3]:4.1f} shoulder {row[4]:4.1f} elbow {row[5]:4.1f} deg  IoU {iou:.3f}  torso x/z '
+                  f'{err[0]:.3f}/{err[2]:.3f} m  fitted {n_ok}/{len(res)}  factors '
+                  f'{"/".join(f"{v:.2f}" for v in fitter.factors)}  renders {fitter.stats["renders"]}')
+    print('-- mean over the cases')
+    ref = np.mean(total['keyframe'], axis=0)
+    for name, rows in total.items():
+        m = np.mean(rows, axis=0)
+        print(f'  {name:22s} cpu {m[0]:7.1f} ms/frame (worst step {m[1]:6.0f} ms)  hip {m[2]:4.1f} knee {m[3]:4.1f} '
+              f'shoulder {m[4]:4.1f} elbow {m[5]:4.1f} deg  IoU {m[6]:.3f}   cpu ratio to keyframe {m[0] / ref[0]:6.2f}'
+              f'  IoU ratio {m[6] / ref[6]:.3f}')
 
 
 # ------------------------------------------------------------------------------------------------------
@@ -180,11 +221,12 @@ def report_casia(args) -> None:
                 # the key-frame stage reports the half period once it has seen two valleys
                 hp = (kk[-1].stamp_ns - kk[0].stamp_ns) * 1e-9 / (len(kk) - 1) if len(kk) >= 2 else None
                 inputs.append(FitInput(n, stamps[n], m, CycleInfo(kk, (), hp)))
-            res, cpu = run(fitter, inputs)
+            res, cpu, worst = run_timed(fitter, inputs)
             ok = [x for x in res if x.fitted]
             iou = [rqi(x.model_mask, masks[x.frame_index]) for x in ok]
             print(f'  {vid.name} {mode:10s} frames {len(res)} fitted {len(ok)} key frames {kfs}  mean IoU '
-                  f'{np.mean(iou) if iou else float("nan"):.3f}  cpu/frame {1e3 * cpu / len(res):.1f} ms  '
+                  f'{np.mean(iou) if iou else float("nan"):.3f}  cpu/frame {1e3 * cpu / len(res):.1f} ms (worst step '
+                  f'{1e3 * worst:.0f} ms)  '
                   f'height {fitter.person_height_m:.2f}  factors {np.round(fitter.factors, 2)}')
 
 
@@ -197,6 +239,10 @@ def main() -> None:
     ap.add_argument('--no-per-frame', dest='per_frame', action='store_false')
     ap.add_argument('--casia', default=str(Path(__file__).resolve().parents[4] / 'shared' / 'data' / 'casia_b_090'))
     ap.add_argument('--no-synthetic', dest='synthetic', action='store_false')
+    ap.add_argument('--cases', type=int, nargs='*', default=[], help='synthetic case numbers (default: all)')
+    ap.add_argument('--compare', default='', help='also run keyframe mode of this fitting.py (before/after)')
+    ap.add_argument('--variant', action='append', default=[],
+                    help="extra keyframe config 'name:field=value;field=value' (repeatable)")
     args = ap.parse_args()
     if args.synthetic:
         report_synthetic(args)
