@@ -132,8 +132,9 @@ class SerialWorker:
     overload is absorbed or shed and counted, never silently dropped by DDS queues.
     """
 
-    def __init__(self, handle, *, max_backlog: int, name: str = 'gait_worker') -> None:
+    def __init__(self, handle, *, max_backlog: int, name: str = 'gait_worker', logger=None) -> None:
         self.handle = handle
+        self.logger = logger
         self.max_backlog = max_backlog
         self._queue: deque = deque()
         self._sheddable = 0
@@ -178,6 +179,11 @@ class SerialWorker:
             except Exception as err:  # noqa: BLE001 - a bug must not kill the node; it is counted and logged
                 self.errors += 1
                 self.last_error = f'{type(err).__name__}: {err}'
+                if self.logger is not None:
+                    import traceback
+
+                    self.logger.error(f'processing a {kind} message failed: {self.last_error}\n'
+                                      + traceback.format_exc())
 
 
 class Diagnostics:

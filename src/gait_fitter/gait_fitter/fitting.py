@@ -62,8 +62,9 @@ Cost (amortised searches)
 Every search (leg assignment, silhouette kappa, key instants, factors) is a generator queued by
 ``_prepare`` and advanced by ``search_budget`` RQI renders per ``step()`` (placement searches first, then
 key instants, then factors; a running factor search is preempted by a new key frame's placement search);
-its result applies when it ends, and the frames of the first key frame are held until its searches end
-(``hold_for_first_search``). The order depends only on the frame sequence, so offline == online and
+its result applies when it ends. Frames of the first key frame can be held until its searches end
+(``hold_for_first_search``, off by default: in the live chain it held every frame until the stream's end,
+seconds of latency and one burst of output, since the budgeted searches keep running). The order depends only on the frame sequence, so offline == online and
 ``step()`` stays deterministic; ``flush()`` / ``refit()`` finish all pending searches. Until a key frame's
 silhouette search ends, its step is the quick estimate from the feet extent of its mask (source 'quick').
 Search RQIs render at 1/``rqi_downsample`` resolution with ``rqi_samples`` surface samples, only in the
@@ -215,7 +216,7 @@ class FitterConfig:
     #: inside the step that starts it.
     search_budget: int = 16
     #: Frames of the first key frame are held until its searches finish (at most hold_max_frames).
-    hold_for_first_search: bool = True
+    hold_for_first_search: bool = False
 
     def __post_init__(self) -> None:
         def bad(name: str, why: str) -> None:

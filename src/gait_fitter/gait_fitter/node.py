@@ -50,7 +50,8 @@ class FitterNode(Node):
         # The URDF of the fitted body, latched for late joiners (robot_state_publisher, RViz, Foxglove).
         self.pub_urdf = self.create_publisher(String, names.TOPIC_ROBOT_DESCRIPTION, QOS_LATCHED)
         self.pub_urdf.publish(String(data=self.processor.robot_description()))
-        self.worker = SerialWorker(self._handle, max_backlog=int(p['max_backlog_frames']), name='gait_fitter')
+        self.worker = SerialWorker(self._handle, max_backlog=int(p['max_backlog_frames']), name='gait_fitter',
+                                   logger=self.get_logger())
         self.create_subscription(GaitCycle, names.TOPIC_CYCLE, lambda m: self.worker.submit('cycle', m, sheddable=True),
                                  QOS_STREAM)
         self.create_subscription(Image, names.TOPIC_MASK, lambda m: self.worker.submit('mask', m),

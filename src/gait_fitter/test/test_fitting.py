@@ -68,7 +68,9 @@ def _inputs(walk, masks, *, footprints=True, key_frames=None, lag=LAG, kf_from=0
 
 def _config(walk, **kw):
     base = dict(first_key_frame_phase=float(walk.key_frame_phases[0] % 1.0) if walk.key_frame_phases.size else 0.0,
-                footprint_foot_fraction=walk.body.heel_m / walk.body.foot_length_m)
+                footprint_foot_fraction=walk.body.heel_m / walk.body.foot_length_m,
+                # the tuned results these tests check are those after the first key frame's searches
+                hold_for_first_search=True)
     base.update(kw)
     return FitterConfig(**base)
 
@@ -122,7 +124,9 @@ def test_nelder_mead_finds_bounded_maximum():
 @pytest.fixture(scope='module')
 def tuned_run():
     walk, masks = _walk(kappa=1.15, knee_scale=1.2, shoulder_scale=1.5, elbow_scale=0.8)
-    fitter = GaitFitter(_config(walk), CAM)
+    # Hold the first frames until the first key frame's searches end, so the last results carry the
+    # tuned factors (the live default releases them at once; see FitterConfig.hold_for_first_search).
+    fitter = GaitFitter(_config(walk, hold_for_first_search=True), CAM)
     res = _run(fitter, _inputs(walk, masks))
     return walk, masks, fitter, res
 
@@ -186,7 +190,8 @@ def test_walking_left_heading_pi_and_online_delay_without_footprints():
 def test_leg_assignment_auto_picks_the_right_leg(start_phase):
     """Default config (first key frame assumed right-leading): perspective tells the near leg from the far one."""
     walk, masks = _walk(n_frames=30, start_phase=start_phase)
-    cfg = FitterConfig(footprint_foot_fraction=walk.body.heel_m / walk.body.foot_length_m, tune_factors=False)
+    cfg = FitterConfig(footprint_foot_fraction=walk.body.heel_m / walk.body.foot_length_m, tune_factors=False,
+                       hold_for_first_search=True)
     fitter = GaitFitter(cfg, CAM)
     res = _run(fitter, _inputs(walk, masks))
     a, b = fitter.leg_assignment_scores
@@ -194,7 +199,8 @@ def test_leg_assignment_auto_picks_the_right_leg(start_phase):
     err = [abs((r.phase - p + 0.5) % 1.0 - 0.5) for r, p in zip(res, walk.phases, strict=True)]
     assert max(err) < 0.05
     fixed = GaitFitter(FitterConfig(leg_assignment='fixed', first_key_frame_phase=float(walk.key_frame_phases[0] % 1),
-                                    footprint_foot_fraction=cfg.footprint_foot_fraction, tune_factors=False), CAM)
+                                    footprint_foot_fraction=cfg.footprint_foot_fraction, tune_factors=False,
+                                    hold_for_first_search=True), CAM)
     res_fixed = _run(fixed, _inputs(walk, masks))
     # same legs (a mirrored assignment differs by 0.5); the budgeted searches end at different steps with the
     # extra assignment search, so the refined key instants may differ by a few ms

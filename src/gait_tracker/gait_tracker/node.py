@@ -38,7 +38,8 @@ class TrackerNode(Node):
             self.params.config, sync=SyncConfig(window_ns=int(p['sync_window_s'] * 1e9)),
             stamps=StampCheckConfig(clock_jump_ns=int(p['clock_jump_s'] * 1e9)))
         self.pub = self.create_publisher(Tracks, names.TOPIC_TRACKS, QOS_STREAM)
-        self.worker = SerialWorker(self._handle, max_backlog=int(p['max_backlog_frames']), name='gait_tracker')
+        self.worker = SerialWorker(self._handle, max_backlog=int(p['max_backlog_frames']), name='gait_tracker',
+                                   logger=self.get_logger())
         qos = input_qos(p['input_qos'])
         self.create_subscription(Image, names.TOPIC_IMAGE, lambda m: self.worker.submit('image', m, sheddable=True),
                                  qos, event_callbacks=qos_warning_callbacks(self, names.TOPIC_IMAGE))
