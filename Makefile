@@ -10,14 +10,16 @@ BUILD_STAMP := install/.gait-built
 SRC_FILES := $(shell find src -type f -not -path '*/__pycache__/*' -not -name '*.pyc' 2>/dev/null)
 RUN := tools/in_env
 
-.PHONY: help setup demo test lint bench soak bag clean distclean
+.PHONY: help setup demo test lint bench bench-keyframes soak bag clean distclean
 
 help:
 	@echo "make demo   - replay bags/default through the three nodes over DDS; outputs in out/demo/"
 	@echo "make test   - run the whole test suite (pytest) and ruff"
 	@echo "make setup  - create .venv with pinned ROS 2 Jazzy wheels and colcon-build the workspace"
 	@echo "make lint   - ruff only"
-	@echo "make bench  - benchmarks -> docs/benchmarks.md"
+	@echo "make bench  - benchmarks -> docs/benchmarks.md (MediaPipe baseline in its own .bench-venv)"
+	@echo "make bench-keyframes - key frames and footprints on the real walks -> docs/keyframes.md"
+	@echo "make soak   - long live-chain load test -> docs/robustness.md"
 	@echo "make bag    - regenerate bags/default from the project's own body and motion model"
 
 setup: $(BUILD_STAMP)
@@ -53,6 +55,11 @@ soak: setup
 
 bag: setup
 	$(RUN) ros2 run gait_bringup make_bag -o bags/default
+
+bench-keyframes: setup
+	$(RUN) python -m gait_bringup.bench_keyframes
+
+include tools/bench.mk
 
 clean:
 	rm -rf build install log out

@@ -59,5 +59,8 @@ def live(default_bag, tmp_path_factory):
 
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     out = tmp_path_factory.mktemp('live') / 'out'
-    res = run_live(default_bag, out, rate=1.0, domain_id=100 + os.getpid() % 100)
+    # No shedding here, so the comparison with `process` holds however loaded the machine is
+    # (shedding itself is tested in test_faults / the soak).
+    res = run_live(default_bag, out, rate=1.0, domain_id=100 + os.getpid() % 100,
+                   extra_node_args=['-p', 'max_backlog_frames:=100000'])
     return res, read_bag(out)

@@ -12,6 +12,7 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.event_handler import SubscriptionEventCallbacks
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.qos import (
     DurabilityPolicy,
@@ -219,16 +220,18 @@ class Diagnostics:
 
 
 def run_node(node_factory, args=None) -> int:
-    """The Jazzy main(): init, spin, clean shutdown; a bad parameter exits 2 with its message."""
+    """The Jazzy main(): init, spin, clean shutdown; a bad parameter exits 2 with a one-line message."""
     rclpy.init(args=args)
     node = None
     code = 0
     try:
-        node = node_factory()
+        try:
+            node = node_factory()
+        except (ConfigError, ParameterException, TypeError, ValueError) as err:
+            # A parameter out of range or of the wrong type: one line naming it, no traceback.
+            print(f'error: {err}', file=sys.stderr)
+            return 2
         rclpy.spin(node)
-    except ConfigError as err:
-        print(f'error: {err}', file=sys.stderr)
-        code = 2
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

@@ -48,11 +48,19 @@ class StampSync:
         #: Masks dropped without ever matching a primary item (no image with their stamp).
         self.unmatched_masks = 0
 
-    def reset(self) -> None:
-        """Forget everything (after a clock jump)."""
+    def reset(self, *, keep_near_ns: int | None = None, span_ns: int = 1_000_000_000) -> None:
+        """Forget everything (after a clock jump).
+
+        ``keep_near_ns``: the stamp the stream jumped to; masks of the new timeline (within ``span_ns``
+        of it, which may have arrived before the frame carrying the jump) are kept.
+        """
         self._pending.clear()
-        self._masks.clear()
-        self._newest_mask_ns = None
+        if keep_near_ns is None:
+            self._masks.clear()
+        else:
+            for s in [s for s in self._masks if abs(s - keep_near_ns) > span_ns]:
+                del self._masks[s]
+        self._newest_mask_ns = max(self._masks) if self._masks else None
 
     @property
     def pending(self) -> int:

@@ -115,7 +115,7 @@ class FitterProcessor:
         stamp = stamp_to_ns(msg.header.stamp)
         if self.stamps.check(stamp) == CLOCK_JUMP:
             out.extend(self._convert(self._release(self.sync.flush()) + self.fitter.flush()))
-            self.sync.reset()
+            self.sync.reset(keep_near_ns=stamp, span_ns=self.stamps.config.clock_jump_ns)
             self.fitter.reset()
             self.counters.resets += 1
             self.last_reset_reason = f'clock jumped back to {stamp} ns at frame {msg.frame_index}; fitter reset'

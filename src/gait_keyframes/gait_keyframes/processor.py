@@ -79,13 +79,14 @@ class KeyframeProcessor:
         self.clock = FrameClock()
         self._frames: OrderedDict[int, int] = OrderedDict()
 
-    def reset(self) -> None:
+    def reset(self, *, keep_masks_near_ns: int | None = None) -> None:
+        """Forget the stream (a clock jump, a parameter change); masks near ``keep_masks_near_ns`` stay."""
         self.events.reset()
         self.support.reset()
         self.clock.reset()
         self._frames.clear()
         self.feet = FootprintDetector(self.footprint_config)
-        self.sync.reset()
+        self.sync.reset(keep_near_ns=keep_masks_near_ns, span_ns=self.stamps.config.clock_jump_ns)
         self._key_frames.clear()
         self._footprints.clear()
         self._peaks.clear()
@@ -103,7 +104,7 @@ class KeyframeProcessor:
         verdict = self.stamps.check(stamp)
         if verdict == CLOCK_JUMP:
             out.extend(self._release(self.sync.flush()))
-            self.reset()
+            self.reset(keep_masks_near_ns=stamp)
             self.counters.resets += 1
             self.last_reset_reason = f'clock jumped back to {stamp} ns at frame {msg.frame_index}; events reset'
         elif verdict != OK and msg.status == 'ok':

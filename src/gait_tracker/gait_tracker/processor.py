@@ -64,7 +64,7 @@ class TrackerProcessor:
         if verdict == CLOCK_JUMP:
             # Everything pending belongs to the old timeline: release it first, then start afresh.
             out.extend(self._release(self.sync.flush()))
-            self.sync.reset()
+            self.sync.reset(keep_near_ns=stamp, span_ns=self.stamps.config.clock_jump_ns)
             self.tracker.reset()
             self.counters.resets += 1
             self.last_reset_reason = f'clock jumped back to {stamp} ns at frame {index}; tracker reset'

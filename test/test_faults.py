@@ -1,0 +1,267 @@
+"""Faults in the live chain: a node killed mid-stream and restarted, best-effort input, mismatched QoS.
+
+The nodes run as separate processes over DDS (isolated ROS_DOMAIN_ID, localhost only), fed in real time
+from a synthetic walk long enough to watch the recovery (the walker goes right, back and right again,
+270 frames at 25 fps). The fitter runs without its factor searches so that it keeps up with the stream
+on a small machine; what is tested here is the plumbing, not the fit.
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from conftest import read_bag, stamp_ns
+
+from gait_bringup.make_bag import START_S, BagSpec
+from gait_bringup.pipeline import default_params_file
+from gait_common import names
+from gait_msgs.msg import FrameStatus
+
+pytestmark = pytest.mark.live
+
+DOMAIN_ID = 150 + os.getpid() % 50
+#: Frames of each leg of the walk (the walker stays in view for 90 frames at 320x240, 7 m).
+LEG_FRAMES = 90
+#: Kill well after the first key frame (before it the fitter holds its frames, which die with it), restart
+#: 0.4 s later.
+KILL_AT, RESTART_AT = 80, 90
+#: Frames of the killed node's input that may be lost with it, before KILL_AT: its worker's backlog
+#: (max_backlog_frames = 30 before it sheds) and what is in flight.
+IN_FLIGHT = 40
+#: Frames the restarted process may need to start and be discovered (a Python node takes 2-3 s, more on a
+#: loaded machine).
+START_UP = 140
+
+
+@pytest.fixture(scope='module')
+def fast_params(tmp_path_factory) -> Path:
+    data = yaml.safe_load(default_params_file().read_text())
+    data['gait_fitter']['ros__parameters'].update(tune_factors=False, tune_width=False, key_frame_time_range_s=0.0)
+    p = tmp_path_factory.mktemp('params') / 'fast.yaml'
+    p.write_text(yaml.safe_dump(data))
+    return p
+
+
+@pytest.fixture(scope='module')
+def walk_bag(tmp_path_factory):
+    """(bag path, ground-truth key frames, frames, period): right, back and right again, 3 x 90 frames at 25 fps."""
+    from gait_bringup.soak import round_trip_walk, write_walk_bag
+
+    walk = round_trip_walk(BagSpec(n_frames=LEG_FRAMES), legs=3)
+    path = tmp_path_factory.mktemp('walk') / 'walk'
+    write_walk_bag(path, walk)
+    return path, walk.key_frames, len(walk.frames), walk.period_ns
+
+
+def _index(msg, period_ns: int) -> int:
+    return round((stamp_ns(msg) - START_S * 1_000_000_000) / period_ns)
+
+
+def _run_with_fault(walk_bag, fast_params, tmp_path, node: tuple[str, str]):
+    from gait_bringup.live import run_live
+
+    bag, _, _, _ = walk_bag
+    package, exe = node
+    events: dict[str, float] = {}
+    published: dict[int, int] = {}  # image number (0-based) -> wall-clock ns of its publication
+
+    def during(procs, n_images):
+        published[n_images - 1] = time.time_ns()
+        if n_images == KILL_AT:
+            procs.kill(exe)
+            events['killed'] = time.monotonic()
+        elif n_images == RESTART_AT:
+            procs.start(package, exe)
+            events['restarted'] = time.monotonic()
+
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    out = tmp_path / 'out'
+    res = run_live(bag, out, params_file=fast_params, rate=1.0, domain_id=DOMAIN_ID, settle_s=4.0, linger_s=2.0,
+                   during=during)
+    return res, out, events, published
+
+
+def _received(out, topic: str, period: int) -> list[tuple[int, int]]:
+    """(frame, wall-clock ns of receipt) of each message on ``topic``: the recorder logs receive times."""
+    from rclpy.serialization import deserialize_message
+
+    from gait_bringup.bagio import read_raw, ros_message_class
+
+    return [(_index(deserialize_message(raw, ros_message_class(t)), period), log_ns)
+            for _, t, log_ns, raw in read_raw(out, topics=[topic])]
+
+
+@pytest.mark.parametrize('node', [('gait_tracker', 'tracker'), ('gait_keyframes', 'keyframes'),
+                                  ('gait_fitter', 'fitter')], ids=['tracker', 'keyframes', 'fitter'])
+def test_kill_and_restart_a_node_mid_stream(walk_bag, fast_params, tmp_path, node):
+    _, truth, n, period = walk_bag
+    res, out_bag, events, published = _run_with_fault(walk_bag, fast_params, tmp_path, node)
+    out = read_bag(out_bag)
+    logs = {k: v[-3000:] for k, v in res.logs.items()}
+    assert {'killed', 'restarted'} <= set(events), events
+    assert res.summary.frames_in == n
+    # The restarted node and the two others run to the end and stop cleanly.
+    assert all(code in (0, -2) for code in res.returncodes.values()), (res.returncodes, logs)
+    for name, text in res.logs.items():
+        assert 'Traceback' not in text, (name, text[-3000:])
+
+    statuses = out.get(names.TOPIC_STATUS, [])
+    idx = [_index(s, period) for s in statuses]
+    assert len(idx) == len(set(idx)), 'exactly one status per frame'
+    assert set(idx) <= set(range(n))
+    missing = sorted(set(range(n)) - set(idx))
+    # Only frames published while the node was down (or queued in it when it died) have no status.
+    assert all(KILL_AT - IN_FLIGHT <= i <= RESTART_AT + START_UP for i in missing), (missing, logs)
+    assert missing, 'a node that was killed must have lost some frames (or the fault was not injected)'
+    resumed = max(missing) + 1
+    assert resumed < n - 30, f'the chain came back only at frame {resumed} of {n}: {logs}'
+    assert set(range(resumed, n)) <= set(idx)
+
+    fitted = sorted(_index(s, period) for s in statuses if s.outcome == FrameStatus.OUTCOME_FITTED)
+    js = _received(out_bag, names.TOPIC_JOINT_STATES, period)
+    assert sorted(i for i, _ in js) == fitted
+    # From the first frame the restarted chain saw, the frames are fitted again ...
+    tail = range(resumed, n)
+    assert sum(i in set(fitted) for i in tail) >= 0.8 * len(tail), (resumed, fitted[-10:])
+    # ... and JointStates flow again within about one gait cycle of the next key frame being confirmed
+    # (wall clock: a restarted node must not sit on its input).
+    cycle_frames = 2 * float(np.median(np.diff(truth)))
+    next_kf = min(k for k in truth if k >= resumed)
+    lag = 12 + 2  # the event detector's confirmation lag, plus the support refinement
+    due_frame = min(n - 1, round(next_kf + lag + cycle_frames))
+    first_after = min((t for i, t in js if i >= resumed), default=None)
+    assert first_after is not None
+    late_s = (first_after - published[due_frame]) * 1e-9
+    assert late_s <= 1.0, (f'first JointState after the restart came {late_s:.1f} s after frame {due_frame} '
+                           f'(next key frame {next_kf} + lag + one cycle) was published', logs)
+
+
+# -- QoS ------------------------------------------------------------------------------------------------
+class Chain:
+    """The three node processes with a given input QoS, a player and a status monitor (no recording)."""
+
+    def __init__(self, tmp_path: Path, params_file, node_qos: str, player_qos: str) -> None:
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        from sensor_msgs.msg import JointState
+
+        from gait_bringup.live import CHAIN, NodeProcesses
+        from gait_bringup.play import Player
+        from gait_common.node_util import QOS_STREAM
+
+        env = dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN_ID), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
+                   PYTHONUNBUFFERED='1')
+        os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+        self.log_dir = tmp_path / 'logs'
+        self.procs = NodeProcesses(env, str(params_file), self.log_dir, ['-p', f'input_qos:={node_qos}'])
+        for pkg, exe in CHAIN:
+            self.procs.start(pkg, exe)
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=DOMAIN_ID)
+        self.node = rclpy.create_node('gait_fault_test', context=self.context)
+        self.player = Player(self.node, qos=player_qos)
+        self.lock = threading.Lock()
+        self.statuses: list[int] = []
+        self.joint_states = 0
+
+        def on_status(m):
+            with self.lock:
+                self.statuses.append(stamp_ns(m))
+
+        def on_js(_m):
+            with self.lock:
+                self.joint_states += 1
+
+        self.sub = self.node.create_subscription(FrameStatus, names.TOPIC_STATUS, on_status, QOS_STREAM)
+        self.node.create_subscription(JointState, names.TOPIC_JOINT_STATES, on_js, QOS_STREAM)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
+        self.thread.start()
+
+    def wait_up(self, bag, timeout: float = 60.0) -> None:
+        self.player.prepare(bag)
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            # Graph counts (matched or not: with mismatched QoS nothing ever matches).
+            if self.node.count_subscribers('/' + names.TOPIC_IMAGE) >= 1 \
+                    and self.node.count_subscribers('/' + names.TOPIC_MASK) >= 3 \
+                    and self.node.count_publishers('/' + names.TOPIC_STATUS) >= 1:
+                return
+            dead = {n: p.poll() for n, p in self.procs.procs.items() if p.poll() is not None}
+            assert not dead, (dead, self.logs())
+            time.sleep(0.1)
+        pytest.fail(f'the chain did not come up in {timeout} s: {self.logs()}')
+
+    def logs(self) -> dict[str, str]:
+        return {p.name.removesuffix('.log'): p.read_text(errors='replace') for p in self.log_dir.glob('*.log')}
+
+    def close(self) -> dict[str, int]:
+        import rclpy
+
+        try:
+            self.executor.shutdown(timeout_sec=2)
+        finally:
+            codes = self.procs.stop()
+            rclpy.try_shutdown(context=self.context)
+        return codes
+
+
+def test_best_effort_input_with_reliable_internal_streams(default_bag, fast_params, tmp_path):
+    """A camera-like best-effort publisher against nodes with input_qos:=sensor_data."""
+    bag = read_bag(default_bag)
+    n = len(bag[names.TOPIC_IMAGE])
+    chain = Chain(tmp_path, fast_params, 'sensor_data', 'sensor_data')
+    try:
+        chain.wait_up(default_bag)
+        time.sleep(1.0)  # best effort has no history for late joiners: let every match settle
+        chain.player.play(default_bag, rate=1.0)
+        last, changed = -1, time.monotonic()
+        while time.monotonic() - changed < 5.0:
+            with chain.lock:
+                k = len(chain.statuses)
+            if k != last:
+                last, changed = k, time.monotonic()
+            if k >= n:
+                break
+            time.sleep(0.1)
+    finally:
+        codes = chain.close()
+    logs = chain.logs()
+    assert all(c in (0, -2) for c in codes.values()), (codes, logs)
+    assert chain.player.published['/' + names.TOPIC_IMAGE] == n
+    stamps = chain.statuses
+    assert len(stamps) == len(set(stamps)), 'exactly one status per frame'
+    assert set(stamps) <= {stamp_ns(m) for m in bag[names.TOPIC_IMAGE]}
+    # Best effort may lose a frame on a loaded machine, but not the stream.
+    assert len(stamps) >= 0.9 * n, (len(stamps), logs)
+    assert chain.joint_states >= 0.8 * n
+    for name, text in logs.items():
+        assert 'incompatible QoS' not in text and 'Traceback' not in text, (name, text[-2000:])
+
+
+def test_mismatched_qos_is_reported_not_silent(default_bag, fast_params, tmp_path):
+    """A best-effort publisher cannot feed a reliable subscription: each node says so in its log."""
+    chain = Chain(tmp_path, fast_params, 'reliable', 'sensor_data')
+    try:
+        chain.wait_up(default_bag)
+        deadline = time.monotonic() + 15.0
+        while time.monotonic() < deadline:
+            logs = chain.logs()
+            if all('incompatible QoS' in logs.get(name, '') for name in ('tracker', 'keyframes', 'fitter')):
+                break
+            time.sleep(0.2)
+    finally:
+        codes = chain.close()
+    logs = chain.logs()
+    assert all(c in (0, -2) for c in codes.values()), (codes, logs)
+    for name in ('tracker', 'keyframes', 'fitter'):
+        assert 'incompatible QoS' in logs[name], (name, logs[name][-2000:])
+        assert 'input_qos:=sensor_data' in logs[name]
+    assert names.TOPIC_IMAGE in logs['tracker'] and names.TOPIC_MASK in logs['fitter']
