@@ -283,16 +283,9 @@ def write_walk_bag(path, n_frames: int, *, band_m: float = 2.5) -> list[int]:
     """
     import dataclasses
 
-    from geometry_msgs.msg import Point
-    from sensor_msgs.msg import Image, JointState
-    from std_msgs.msg import Header
-
-    from gait_bringup.bagio import BagWriter
-    from gait_bringup.make_bag import START_S, BagSpec, camera_info_msg
+    from gait_bringup.make_bag import BagSpec, write_walk
     from gait_common.camera import CameraModel
-    from gait_common.msgconv import fill_image_msg, set_stamp
-    from gait_fitter.synthesis import render_frames, synthesize_walk
-    from gait_msgs.msg import Footprint, KeyFrame
+    from gait_fitter.synthesis import synthesize_walk
 
     spec = BagSpec()
     kw = dict(fps=spec.fps, height_m=spec.height_m, cadence_steps_per_min=spec.cadence_steps_per_min,
@@ -319,63 +312,12 @@ def write_walk_bag(path, n_frames: int, *, band_m: float = 2.5) -> list[int]:
         if sg < 0:
             poses[i, 3] = math.pi if spec.direction == 1 else 0.0
             poses[i, 4:] = walk.poses[i, 4:][SWAP8]
-    folded = dataclasses.replace(walk, poses=poses)
+    folded_prints = tuple(
+        dataclasses.replace(fp, xy=np.array([maps[j0 + k][0] * fp.xy[0] + maps[j0 + k][1], fp.xy[1]]))
+        for k, fp in enumerate(prints))
+    folded = dataclasses.replace(walk, poses=poses, footprints=folded_prints)
     cam = CameraModel.default(spec.width, spec.height, height_m=spec.camera_height_m)
-    period_ns = round(1e9 / spec.fps)
-    stamps = [START_S * 1_000_000_000 + i * period_ns for i in range(n_frames)]
-
-    def header(i: int) -> Header:
-        h = Header()
-        set_stamp(h.stamp, stamps[i])
-        h.frame_id = 'camera'
-        return h
-
-    with BagWriter(path, overwrite=True) as w:
-        for i, (bgr, mask) in enumerate(render_frames(folded, cam, rng_seed=spec.seed)):
-            t = stamps[i]
-            w.write_ros(names.TOPIC_CAMERA_INFO, camera_info_msg(cam, header(i)), t)
-            img = Image()
-            img.header = header(i)
-            fill_image_msg(img, bgr)
-            w.write_ros(names.TOPIC_IMAGE, img, t)
-            m = Image()
-            m.header = header(i)
-            fill_image_msg(m, mask.astype(np.uint8) * 255)
-            w.write_ros(names.TOPIC_MASK, m, t)
-            js = JointState()
-            js.header = header(i)
-            js.header.frame_id = names.GROUND_FRAME
-            js.name = list(names.JOINT_NAMES)
-            js.position = [float(v) for v in poses[i]]
-            w.write_ros(names.TOPIC_GT_JOINT_STATES, js, t)
-        prev = None
-        for kf_i in walk.key_frame_indices:
-            kf_i = int(kf_i)
-            kf = KeyFrame()
-            kf.header = header(kf_i)
-            kf.frame_index = kf.confirmed_frame_index = kf_i
-            kf.trajectory_y = math.nan
-            kf.half_period_s = (stamps[kf_i] - stamps[prev]) * 1e-9 if prev is not None else math.nan
-            prev = kf_i
-            w.write_ros(names.TOPIC_GT_KEY_FRAMES, kf, stamps[kf_i])
-        for k, fp in enumerate(prints):
-            if fp.first_frame < 0:
-                continue
-            sg, of = maps[j0 + k]
-            xy = np.array([sg * fp.xy[0] + of, fp.xy[1]])
-            mid = (fp.first_frame + fp.last_frame) // 2
-            f = Footprint()
-            f.header = header(mid)
-            f.peak_frame_index = mid
-            uv, _ = cam.project(np.array([xy[0], xy[1], 0.0]))
-            f.image_point = Point(x=float(uv[0]), y=float(uv[1]), z=0.0)
-            f.stabilised_point = f.image_point
-            f.first_frame_index, f.last_frame_index = int(fp.first_frame), int(fp.last_frame)
-            f.n_points = 0
-            f.has_floor_position = True
-            f.floor_position = Point(x=float(xy[0]), y=float(xy[1]), z=0.0)
-            f.step_length_px = f.step_length_m = f.stride_length_m = math.nan
-            w.write_ros(names.TOPIC_GT_FOOTPRINTS, f, stamps[mid])
+    write_walk(path, folded, cam, fps=spec.fps, seed=spec.seed, overwrite=True)
     return turns
 
 

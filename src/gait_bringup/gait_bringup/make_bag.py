@@ -61,22 +61,31 @@ def camera_info_msg(cam: CameraModel, header):
 
 def write_bag(path, spec: BagSpec = BagSpec(), *, overwrite: bool = False) -> dict[str, int]:
     """Render ``spec`` and write the bag; returns message counts per topic."""
-    from geometry_msgs.msg import Point
-    from sensor_msgs.msg import Image, JointState
-    from std_msgs.msg import Header
-
-    from gait_bringup.bagio import BagWriter
-    from gait_common.msgconv import fill_image_msg, set_stamp
-    from gait_fitter.synthesis import render_frames, synthesize_walk
-    from gait_msgs.msg import Footprint, KeyFrame
+    from gait_fitter.synthesis import synthesize_walk
 
     cam = CameraModel.default(spec.width, spec.height, height_m=spec.camera_height_m)
     walk = synthesize_walk(n_frames=spec.n_frames, fps=spec.fps, height_m=spec.height_m,
                            cadence_steps_per_min=spec.cadence_steps_per_min, kappa=spec.kappa,
                            knee_scale=spec.knee_scale, shoulder_scale=spec.shoulder_scale,
                            elbow_scale=spec.elbow_scale, direction=spec.direction, depth_y_m=spec.depth_y_m)
-    period_ns = round(1e9 / spec.fps)
-    stamps = [START_S * 1_000_000_000 + i * period_ns for i in range(spec.n_frames)]
+    return write_walk(path, walk, cam, fps=spec.fps, seed=spec.seed, encoding=spec.encoding, overwrite=overwrite)
+
+
+def write_walk(path, walk, cam: CameraModel, *, fps: float, seed: int, encoding: str = 'bgr8',
+               overwrite: bool = False) -> dict[str, int]:
+    """Render a SyntheticWalk with ``cam``; write the inputs and the ground truth. Returns counts per topic."""
+    from geometry_msgs.msg import Point
+    from sensor_msgs.msg import Image, JointState
+    from std_msgs.msg import Header
+
+    from gait_bringup.bagio import BagWriter
+    from gait_common.msgconv import fill_image_msg, set_stamp
+    from gait_fitter.synthesis import render_frames
+    from gait_msgs.msg import Footprint, KeyFrame
+
+    n_frames = len(walk.poses)
+    period_ns = round(1e9 / fps)
+    stamps = [START_S * 1_000_000_000 + i * period_ns for i in range(n_frames)]
 
     def header(i: int) -> Header:
         h = Header()
@@ -85,12 +94,12 @@ def write_bag(path, spec: BagSpec = BagSpec(), *, overwrite: bool = False) -> di
         return h
 
     with BagWriter(path, overwrite=overwrite) as w:
-        for i, (bgr, mask) in enumerate(render_frames(walk, cam, rng_seed=spec.seed)):
+        for i, (bgr, mask) in enumerate(render_frames(walk, cam, rng_seed=seed)):
             t = stamps[i]
             w.write_ros(names.TOPIC_CAMERA_INFO, camera_info_msg(cam, header(i)), t)
             img = Image()
             img.header = header(i)
-            fill_image_msg(img, bgr[..., ::-1] if spec.encoding == 'rgb8' else bgr, encoding=spec.encoding)
+            fill_image_msg(img, bgr[..., ::-1] if encoding == 'rgb8' else bgr, encoding=encoding)
             w.write_ros(names.TOPIC_IMAGE, img, t)
             m = Image()
             m.header = header(i)
