@@ -428,6 +428,7 @@ PLAY_CASES = [
 ]
 
 
+@pytest.mark.live
 @pytest.mark.parametrize('case', PLAY_CASES, ids=[c[0] for c in PLAY_CASES])
 def test_play_gives_a_clear_result(bags, case):
     name, code, texts = case
@@ -438,6 +439,7 @@ def test_play_gives_a_clear_result(bags, case):
         assert t in text, (t, text)
 
 
+@pytest.mark.live
 def test_play_reports_the_non_cdr_messages_it_skipped(bags):
     """Messages that are not CDR (here JSON) are counted in play's report, like process's."""
     res = run_cmd('play', bags['foreign_type'], '-r', '0')
@@ -445,6 +447,7 @@ def test_play_reports_the_non_cdr_messages_it_skipped(bags):
     assert '/camera/mask (json)' in text, text
 
 
+@pytest.mark.live
 @pytest.mark.parametrize('name', ['garbage', 'zero_bytes'])
 def test_play_exits_nonzero_when_nothing_is_playable(bags, name):
     """Nothing readable in the bag is an error for a script calling play, not exit 0."""
@@ -453,6 +456,7 @@ def test_play_exits_nonzero_when_nothing_is_playable(bags, name):
     assert res.returncode != 0
 
 
+@pytest.mark.live
 def test_play_never_publishes_a_message_under_another_type(bags):
     """A topic carrying two types: only the first type's messages are published, the others reported."""
     res = run_cmd('play', bags['mixed_type_topic'], '-r', '0')
@@ -461,6 +465,7 @@ def test_play_never_publishes_a_message_under_another_type(bags):
     assert 'foo_msgs/msg/Bar' in text, 'the skipped messages are reported'
 
 
+@pytest.mark.live
 def test_play_loop_on_an_unreadable_bag_does_not_hang(bags):
     """--loop over a bag with nothing playable stops with an error instead of spinning forever."""
     cmd = [find_executable('gait_bringup', 'play'), str(bags['garbage']), '--loop', '-r', '0']
@@ -476,6 +481,7 @@ def test_play_loop_on_an_unreadable_bag_does_not_hang(bags):
     assert proc.returncode != 0
 
 
+@pytest.mark.live
 def test_play_is_stopped_cleanly_by_sigint(long_bag):
     cmd = [find_executable('gait_bringup', 'play'), str(long_bag), '-r', '1']
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_env(),

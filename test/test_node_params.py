@@ -18,6 +18,8 @@ from gait_bringup.live import find_executable
 from gait_bringup.pipeline import Pipeline, load_params
 from gait_common.errors import ConfigError
 
+pytestmark = pytest.mark.live
+
 ROOT = Path(__file__).resolve().parents[1]
 DOMAIN_ID = 150 + os.getpid() % 50
 #: A node that refuses its parameters exits well within this (start-up is ~2-3 s).

@@ -307,6 +307,7 @@ class SoakResult:
     started: str
     wall_s: float
     verdicts: list[tuple[str, bool, str]] = field(default_factory=list)
+    samples: list[Sample] = field(default_factory=list)
 
     @property
     def ok(self) -> bool:
@@ -515,7 +516,7 @@ def run_soak(*, minutes: float = 10.0, fps: float = 30.0, burst: bool = False, b
                   image=f'{spec.width}x{spec.height}', cpus=os.cpu_count(),
                   load_average=' '.join(f'{v:.2f}' for v in os.getloadavg())),
         phases=phases, nodes=nodes, returncodes=codes, joint_states=joint_states, status_total=total,
-        duplicates=duplicates, started=started, wall_s=time.monotonic() - t_begin)
+        duplicates=duplicates, started=started, wall_s=time.monotonic() - t_begin, samples=sampler.samples)
     alive = not died and all(c in (0, -2, 130) for c in codes.values())
     result.verdicts.append(('no node died', alive, f'return codes {codes}' + (f', died during the run: {died}'
                                                                                if died else '')))
@@ -583,6 +584,11 @@ def report_lines(r: SoakResult) -> list[str]:
                      f'{ph.cycles} | {ph.with_status} | {ph.by_reason.get("fitted", 0)} | {ph.shed} | {other} | '
                      f'{ph.unaccounted} |')
     for ph in r.phases:
+        if ph.unaccounted:
+            lines.append(f'\n{ph.name}: {ph.unaccounted} images without status: {ph.frames - ph.tracks} lost before '
+                         f'gait/tracks (tracker input), {ph.tracks - ph.cycles} between gait/tracks and gait/cycle '
+                         f'(keyframes), {ph.cycles - ph.with_status} between gait/cycle and gait/status (fitter)')
+    for ph in r.phases:
         skips = {k: v for k, v in sorted(ph.by_reason.items()) if k not in ('fitted',)}
         if skips:
             lines.append(f'\n{ph.name} skip reasons: ' + ', '.join(f'{k} {v}' for k, v in skips.items()))
@@ -605,7 +611,17 @@ def write_doc(path: Path, r: SoakResult) -> None:
         '',
         *report_lines(r),
         '',
+        f'RSS samples (MB, every {r.args["sample_s"]:g} s; phase changes marked |):',
+        '',
     ]
+    for name in dict.fromkeys(s.name for s in r.samples):
+        parts, phase = [], None
+        for s in (s for s in r.samples if s.name == name):
+            mark = '| ' if phase is not None and s.phase != phase else ''
+            phase = s.phase
+            parts.append(f'{mark}{s.rss_mb:.0f}')
+        text.append(f'- {name}: ' + ' '.join(parts))
+    text.append('')
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text('\n'.join(text))
 
