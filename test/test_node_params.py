@@ -249,6 +249,12 @@ def test_valid_set_is_accepted(rclpy_node, running):
     assert result.successful, result.reason
 
 
+def test_start_up_parameters_are_refused_on_set_not_silently_ignored(rclpy_node, running):
+    (result,) = set_params(rclpy_node, 'gait_fitter', camera_height_m=1.5)
+    assert not result.successful and 'start-up' in result.reason
+    assert get_param(rclpy_node, 'gait_fitter', 'camera_height_m') == pytest.approx(1.0)
+
+
 def test_each_parameter_of_a_batch_is_judged_on_its_own(rclpy_node, running):
     """SetParameters applies each parameter on its own: the good one is set, the bad one refused."""
     good, bad = set_params(rclpy_node, 'gait_fitter', knee_init=1.1, knee_min=5.0)

@@ -165,16 +165,23 @@ def run_live(bag, out_bag, *, params_file=None, rate: float = 1.0, domain_id: in
 
         with BagWriter(out_bag, overwrite=overwrite) as writer:
             rec = Recorder(rec_node, writer, list(OUTPUT_TYPES), types=OUTPUT_TYPES, on_message=on_message)
-            # Discovery: every node subscribed to what the player publishes, every output has a publisher.
+            # Discovery: every node subscribed to what the player publishes and to its upstream node,
+            # every output has a publisher. Volatile streams lose what is sent before a match.
             deadline = time.monotonic() + discovery_timeout_s
             need = {image_topic: 1, '/' + names.TOPIC_MASK: 3}
+            internal = {'/' + names.TOPIC_TRACKS: 2, '/' + names.TOPIC_CYCLE: 2}  # next node + recorder
             while time.monotonic() < deadline:
                 executor.spin_once(timeout_sec=0.05)
                 subs_ok = all(player.publishers[t].get_subscription_count() >= n
                               for t, n in need.items() if t in player.publishers)
+                chain_ok = all(rec_node.count_subscribers(t) >= n for t, n in internal.items())
                 pubs_ok = all(s.get_publisher_count() >= 1 for t, s in rec.subs.items()
                               if t != '/' + names.TOPIC_MODEL_MASK)
-                if subs_ok and pubs_ok:
+                if subs_ok and chain_ok and pubs_ok:
+                    # Graph discovery runs slightly ahead of endpoint matching: give it a moment.
+                    settle_end = time.monotonic() + 0.5
+                    while time.monotonic() < settle_end:
+                        executor.spin_once(timeout_sec=0.05)
                     break
             else:
                 dead = {n: p.poll() for n, p in procs.procs.items() if p.poll() is not None}

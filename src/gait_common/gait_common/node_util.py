@@ -83,7 +83,11 @@ class ConfigParameters:
 
 
 def declare_specs(node, specs) -> dict:
-    """Declare node-level parameters (gait_common.params); each is checked at start-up and on set."""
+    """Declare node-level parameters (gait_common.params), checked at start-up.
+
+    They are read once, at start-up: a set on a running node is refused (an out-of-range value with
+    the reason why, any other value with "restart the node"), never accepted and then ignored.
+    """
     values = {}
     by_name = {}
     for spec in specs:
@@ -100,6 +104,10 @@ def declare_specs(node, specs) -> dict:
                     spec.check(p.value)
                 except ConfigError as err:
                     return SetParametersResult(successful=False, reason=str(err))
+                if p.value != values[p.name]:
+                    return SetParametersResult(
+                        successful=False,
+                        reason=f'{p.name} is read at start-up only; restart the node with {p.name}:={p.value}')
         return SetParametersResult(successful=True)
 
     node.add_on_set_parameters_callback(on_set)
