@@ -25,8 +25,10 @@ from rclpy.qos import (
 from gait_common.config import coerce, field_types
 from gait_common.errors import ConfigError
 
-#: Derived per-frame and event streams: reliable, so nothing between the nodes is lost silently.
-QOS_STREAM = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
+#: Derived per-frame and event streams: reliable and KEEP_ALL, so nothing between the nodes is lost
+#: silently. (With KEEP_LAST, a burst of released frames lost JointStates at the transport while the
+#: large model masks of the same burst went through; KEEP_ALL makes the writer wait instead.)
+QOS_STREAM = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_ALL,
                         durability=DurabilityPolicy.VOLATILE)
 #: Static things (URDF): latched for late joiners.
 QOS_LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,

@@ -95,12 +95,24 @@ class FitterNode(Node):
             self.get_logger().info('fitter parameters changed; fitting restarted')
 
     def _publish(self, out: FitterOutputs) -> None:
-        for m in out.joint_states:
+        # Frame by frame (JointState, model mask, status), paced when a held batch is released at once:
+        # a burst of many large model masks made the transport drop the JointStates sent with it.
+        masks = {(m.header.stamp.sec, m.header.stamp.nanosec): m for m in out.model_masks}
+        joints = {(m.header.stamp.sec, m.header.stamp.nanosec): m for m in out.joint_states}
+        burst = len(out.statuses) > 1
+        for st in out.statuses:
+            key = (st.header.stamp.sec, st.header.stamp.nanosec)
+            if key in joints:
+                self.pub_js.publish(joints.pop(key))
+            if key in masks:
+                self.pub_mask.publish(masks.pop(key))
+            self.pub_status.publish(st)
+            if burst:
+                time.sleep(0.002)
+        for m in joints.values():
             self.pub_js.publish(m)
-        for m in out.model_masks:
+        for m in masks.values():
             self.pub_mask.publish(m)
-        for m in out.statuses:
-            self.pub_status.publish(m)
         for m in out.markers:
             self.pub_markers.publish(m)
         if out.robot_description is not None:
