@@ -41,3 +41,16 @@ def config_from_params(cls, params: dict, *, prefix: str = ''):
     except TypeError as err:
         msg = f'{cls.__name__}: {err}'
         raise ConfigError(msg) from None
+
+
+def check_int(name: str, value, lo: int, hi: int | None = None) -> None:
+    """Raise ConfigError naming ``name`` unless ``value`` is an int (not a bool) in ``[lo, hi]``."""
+    import numpy as np
+
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        msg = f'{name} must be an int, got {value!r}'
+        raise ConfigError(msg)
+    if value < lo or (hi is not None and value > hi):
+        rng = f'>= {lo}' if hi is None else f'in [{lo}, {hi}]'
+        msg = f'{name} must be {rng}, got {value}'
+        raise ConfigError(msg)

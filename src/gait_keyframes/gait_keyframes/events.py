@@ -45,6 +45,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from gait_common.config import check_int as _check_int
 from gait_common.errors import ConfigError
 
 #: Event kinds.
@@ -53,14 +54,6 @@ PEAK = 'peak'
 
 #: MAD -> std for Gaussian noise.
 _MAD_TO_SIGMA = 1.4826
-
-
-def _check_int(name: str, value, lo: int, hi: int | None = None) -> None:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-        raise ConfigError(f'{name} must be an int, got {value!r}')
-    if value < lo or (hi is not None and value > hi):
-        rng = f'>= {lo}' if hi is None else f'in [{lo}, {hi}]'
-        raise ConfigError(f'{name} must be {rng}, got {value}')
 
 
 def _check_float(name: str, value, lo: float, *, strict: bool = False) -> None:

@@ -44,16 +44,9 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from gait_common.config import check_int as _check_int
 from gait_common.errors import ConfigError
 from gait_keyframes.events import PEAK, GaitEvent
-
-
-def _check_int(name: str, value, lo: int, hi: int | None = None) -> None:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-        raise ConfigError(f'{name} must be an int, got {value!r}')
-    if value < lo or (hi is not None and value > hi):
-        rng = f'>= {lo}' if hi is None else f'in [{lo}, {hi}]'
-        raise ConfigError(f'{name} must be {rng}, got {value}')
 
 
 def _check_float(name: str, value, lo: float, hi: float | None = None, *, strict_lo: bool = False) -> None:

@@ -60,6 +60,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from gait_common.config import check_int as _check_int
 from gait_common.errors import ConfigError, ImageError
 
 #: Background subtraction methods.
@@ -75,14 +76,6 @@ _KNN_FROZEN_RATE = 1e-8
 #: Labels of OpenCV's subtractors.
 _FOREGROUND = 255
 _SHADOW = 127
-
-
-def _check_int(name: str, value, lo: int, hi: int | None = None) -> None:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-        raise ConfigError(f'{name} must be an int, got {value!r}')
-    if value < lo or (hi is not None and value > hi):
-        rng = f'>= {lo}' if hi is None else f'in [{lo}, {hi}]'
-        raise ConfigError(f'{name} must be {rng}, got {value}')
 
 
 def _check_float(name: str, value, lo: float, hi: float, *, lo_open: bool = False, hi_open: bool = False) -> None:
