@@ -53,6 +53,17 @@ def processed(default_bag, tmp_path_factory):
 
 
 @pytest.fixture(scope='session')
+def processed_online(default_bag, tmp_path_factory):
+    """`process --online` on the bundled bag (the fitter released frame by frame, as the live node does)."""
+    from gait_bringup.process import process_bag
+
+    out = tmp_path_factory.mktemp('process_online') / 'out'
+    summary, report = process_bag(default_bag, out, online=True)
+    assert not report.truncated, report.summary()
+    return summary, read_bag(out)
+
+
+@pytest.fixture(scope='session')
 def live(default_bag, tmp_path_factory):
     """The bundled bag played through the three node processes over DDS (isolated domain, localhost)."""
     from gait_bringup.live import run_live

@@ -79,9 +79,9 @@ def test_live_chain_accounts_for_every_frame(live, bag_inputs):
     assert all(code in (0, -2) for code in res.returncodes.values()), (res.returncodes, res.logs)
 
 
-def test_live_and_process_give_the_same_outputs(live, processed):
+def test_live_and_process_give_the_same_outputs(live, processed_online):
     _, lout = live
-    _, pout = processed
+    _, pout = processed_online
     for topic in (names.TOPIC_KEY_FRAMES, names.TOPIC_FOOTPRINTS):
         assert [m.frame_index if hasattr(m, 'frame_index') else m.peak_frame_index for m in lout.get(topic, [])] \
             == [m.frame_index if hasattr(m, 'frame_index') else m.peak_frame_index for m in pout.get(topic, [])]
@@ -93,3 +93,18 @@ def test_live_and_process_give_the_same_outputs(live, processed):
     assert lj.keys() == pj.keys()
     for k in pj:
         assert np.allclose(lj[k].position, pj[k].position, atol=1e-9)
+
+
+def test_offline_process_releases_the_refined_fit(processed, processed_online):
+    """Offline, frames wait for the key frame after them: between two key frames the phase is interpolated
+    (online it is extrapolated from the last one), and the same frames are fitted either way."""
+    _, off = processed
+    _, on = processed_online
+    t_off = {stamp_ns(s): s.timing for s in off[names.TOPIC_STATUS] if s.outcome == 0}
+    t_on = {stamp_ns(s): s.timing for s in on[names.TOPIC_STATUS] if s.outcome == 0}
+    assert t_off.keys() == t_on.keys()
+    kfs = sorted(stamp_ns(k) for k in off[names.TOPIC_KEY_FRAMES])
+    inside = [t for t in t_off if kfs[0] < t < kfs[-1]]
+    assert len(kfs) >= 3 and inside
+    assert all(t_off[t] == 'between_key_frames' for t in inside), sorted(set(t_off[t] for t in inside))
+    assert all(t_on[t] != 'between_key_frames' for t in inside)

@@ -42,16 +42,31 @@ class Progress:
             sys.stderr.write('\n')
 
 
+#: Fitter parameters of the offline path unless the parameters file sets them: frames wait for the next key
+#: frame and every search finishes in the step that starts it (no frame-time budget offline).
+OFFLINE_FITTER_DEFAULTS = {'release': 'next_key_frame', 'search_budget': 0}
+
+
 def count_frames(path, topic: str) -> int:
     return sum(1 for t, *_ in read_raw(path, topics=[topic]))
 
 
 def process_bag(in_bag, out_bag, *, params=None, image_topic=names.TOPIC_IMAGE, mask_topic=names.TOPIC_MASK,
-                info_topic=names.TOPIC_CAMERA_INFO, overwrite=False, progress=False) -> tuple[RunSummary, ReadReport]:
-    """Run the pipeline over ``in_bag`` and write every output topic to ``out_bag`` (MCAP rosbag2)."""
+                info_topic=names.TOPIC_CAMERA_INFO, overwrite=False, progress=False,
+                online=False) -> tuple[RunSummary, ReadReport]:
+    """Run the pipeline over ``in_bag`` and write every output topic to ``out_bag`` (MCAP rosbag2).
+
+    ``online=False`` (default) applies :data:`OFFLINE_FITTER_DEFAULTS` under the given fitter parameters;
+    ``online=True`` runs the fitter exactly as the live node does (same outputs as the live chain).
+    """
     from rclpy.serialization import deserialize_message
 
-    pipeline = Pipeline(params if params is not None else load_params())
+    params = dict(params if params is not None else load_params())
+    if not online:
+        # Offline the whole sequence is there: release each frame once the key frame after it is known and
+        # its searches have run (refined output), unless the parameters file says otherwise.
+        params['gait_fitter'] = {**OFFLINE_FITTER_DEFAULTS, **params.get('gait_fitter', {})}
+    pipeline = Pipeline(params)
     summary = RunSummary()
     report = ReadReport()
     topics = {'/' + image_topic.lstrip('/'): 'image', '/' + mask_topic.lstrip('/'): 'mask',
@@ -117,12 +132,15 @@ def main(argv=None) -> int:
     ap.add_argument('--mask-topic', default=names.TOPIC_MASK)
     ap.add_argument('--camera-info-topic', default=names.TOPIC_CAMERA_INFO)
     ap.add_argument('--no-progress', action='store_true', help='no progress bar')
+    ap.add_argument('--online', action='store_true',
+                    help='fit as the live node does (each frame released at once, searches within the per-frame '
+                         'budget) instead of the offline refined output')
     args = ap.parse_args(argv)
     try:
         summary, report = process_bag(
             args.in_bag, args.output, params=load_params(args.params), image_topic=args.image_topic,
             mask_topic=args.mask_topic, info_topic=args.camera_info_topic, overwrite=args.overwrite,
-            progress=not args.no_progress and sys.stderr.isatty())
+            progress=not args.no_progress and sys.stderr.isatty(), online=args.online)
     except (BagError, ConfigError) as err:
         print(f'process: error: {err}', file=sys.stderr)
         return 2

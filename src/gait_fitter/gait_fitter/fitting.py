@@ -92,6 +92,7 @@ import math
 from collections import deque
 from dataclasses import dataclass, field, fields
 
+import cv2
 import numpy as np
 
 from gait_common.camera import CameraModel
@@ -107,6 +108,8 @@ TIMING_AFTER = 'after_last_key_frame'
 TIMING_BEFORE = 'before_first_key_frame'
 TIMING_PER_FRAME = 'per_frame'
 ARM_SEARCHES = ('nelder_mead', 'coordinate', 'grid')
+CORRECTIONS = ('template', 'search', 'none')
+RELEASES = ('immediate', 'next_key_frame')
 KAPPA_BLENDS = ('piecewise', 'linear')
 KAPPA_SOURCES = ('footprints', 'silhouette')
 
@@ -182,12 +185,18 @@ class FitterConfig:
     refine_span: float = 0.35
     #: The bracket of each factor then narrows to 3x its last change, down to this.
     refine_span_min: float = 0.1
-    #: Per fitted frame, slide the torso along the heading by up to +- this (m) to maximise the RQI (golden
-    #: section, ~12 renders); 0 = the paper's pure pivot-foot placement.
-    position_search_m: float = 0.12
-    #: Per fitted frame, also shift the motion model's phase by up to +- this (cycles); 0 = key-frame timing only.
+    #: Per-frame correction of the open-loop placement (not in the paper): 'template' (one render; the slide
+    #: along the heading with the best RQI, found by cross-correlating model and silhouette), 'search' (the
+    #: older Nelder-Mead over phase and slide, ``correction_max_evals`` renders) or 'none' (the paper's pure
+    #: pivot-foot placement).
+    correction: str = 'template'
+    #: Slide the torso along the heading by up to +- this (m); 0 = no slide.
+    position_search_m: float = 0.6
+    #: Also shift the motion model's phase by up to +- this (cycles); 0 = key-frame timing only. With
+    #: 'template' the shift climbs from the previous frame's by at most ``phase_step`` a frame (3-4 renders).
     phase_search: float = 0.08
-    #: RQI evaluations of that per-frame correction (Nelder-Mead over phase and position).
+    phase_step: float = 0.02
+    #: RQI evaluations of the 'search' correction (Nelder-Mead over phase and position).
     correction_max_evals: int = 8
     #: Frames kept for refinement and key-frame measurement (bounded memory).
     window_frames: int = 150
@@ -217,6 +226,11 @@ class FitterConfig:
     search_budget: int = 16
     #: Frames of the first key frame are held until its searches finish (at most hold_max_frames).
     hold_for_first_search: bool = False
+    #: When a fitted frame is released: 'immediate' (as soon as it comes, phase extrapolated from the last key
+    #: frame: the live default) or 'next_key_frame' (once the key frame after it is known and the searches it
+    #: started have ended, at most hold_max_frames later: the refined output, and the offline default of
+    #: ``process``).
+    release: str = 'immediate'
 
     def __post_init__(self) -> None:
         def bad(name: str, why: str) -> None:
@@ -225,6 +239,10 @@ class FitterConfig:
 
         if self.mode not in MODES:
             bad('mode', f'must be one of {MODES}')
+        if self.release not in RELEASES:
+            bad('release', f'must be one of {RELEASES}')
+        if self.correction not in CORRECTIONS:
+            bad('correction', f'must be one of {CORRECTIONS}')
         if self.arm_search not in ARM_SEARCHES:
             bad('arm_search', f'must be one of {ARM_SEARCHES}')
         if self.kappa_blend not in KAPPA_BLENDS:
@@ -247,7 +265,7 @@ class FitterConfig:
                 continue
             if isinstance(v, float) and not math.isfinite(v):
                 bad(f.name, 'must be finite')
-        positive = ('default_half_period_s', 'default_height_m', 'search_tol', 'per_frame_step_rad')
+        positive = ('default_half_period_s', 'default_height_m', 'search_tol', 'per_frame_step_rad', 'phase_step')
         for name in positive:
             if not getattr(self, name) > 0:
                 bad(name, 'must be > 0')
@@ -616,6 +634,7 @@ class GaitFitter:
         self.leg_assignment_scores: tuple[float, float] | None = None
         self._corr = np.zeros(2)
         self._corr_key = -2
+        self._phase_corr = 0.0
         self._memos: dict[str, tuple] = {}
         self._new_kf = False
         #: Pending searches (generators yielding after each RQI render), run FIFO within search_budget.
@@ -660,6 +679,14 @@ class GaitFitter:
         if self._warmup and len(self._held) <= self.config.hold_max_frames:
             return out  # the first key frame's searches are still running: hold
         self._warmup = False
+        if self.config.release == 'next_key_frame':
+            # Refined output: a frame waits for the key frame after it (phase interpolated, kappa of its own
+            # half cycle) and for the searches that key frame started.
+            last, busy = self._kfs[-1].stamp, bool(self._jobs)
+            while self._held and ((self._held[0].stamp < last and not busy)
+                                  or len(self._held) > self.config.hold_max_frames):
+                out.append(self._fit_keyframe(self._held.popleft()))
+            return out
         while self._held:
             out.append(self._fit_keyframe(self._held.popleft()))
         return out
@@ -807,6 +834,55 @@ class GaitFitter:
         inter = int(np.count_nonzero(model[y0:y0 + h, x0:x0 + w] & fr.stats['crop']))
         union = int(np.count_nonzero(model)) + fr.stats['area'] - inter
         return inter / union if union else 0.0
+
+    def _align(self, fr: _Frame, pose: np.ndarray, range_m: float) -> tuple[float, float]:
+        """Best slide of ``pose`` along its heading onto the frame's silhouette, within +-``range_m``.
+
+        One search-resolution render; ``cv2.matchTemplate`` (TM_CCORR of the binary masks) gives the
+        overlap for every horizontal pixel shift at once, and the union follows from the areas, so the
+        shift with the highest RQI is exact at that resolution (refined by a parabola; a plateau of equal
+        overlap is resolved to its middle). Returns ``(rqi, slide_m)``; the RQI ignores the border clipping
+        of the model (the output RQI is computed again at full resolution).
+        """
+        r = self._search_renderer()
+        self.stats['renders'] += 1
+        self.stats['position_evals'] += 1
+        m, bx, by = r.render_in_box(pose)
+        st = fr.stats
+        sc, sx, sy = st['s_crop'], st['s_x0'], st['s_y0']
+        yaw = float(pose[3])
+        root = np.asarray(pose[:3], float)
+        uv0 = r.camera.project(root)[0]
+        uv1 = r.camera.project(root + 0.1 * np.array([math.cos(yaw), math.sin(yaw), 0.0]))[0]
+        ppm = float(uv1[0] - uv0[0]) / 0.1  # search pixels per metre of slide (signed)
+        m_area = int(np.count_nonzero(m))
+        if not math.isfinite(ppm) or abs(ppm) < 1e-6 or m_area == 0:
+            return self._rqi(fr, pose), 0.0
+        R = int(math.ceil(range_m * abs(ppm)))
+        mh, mw = m.shape
+        win = np.zeros((mh, mw + 2 * R), np.float32)
+        # the silhouette's window: rows by .. by + mh, columns bx - R .. bx + mw + R (search pixels)
+        wx0, wy0 = bx - R, by
+        ox0, oy0 = max(wx0, sx), max(wy0, sy)
+        ox1, oy1 = min(wx0 + win.shape[1], sx + sc.shape[1]), min(wy0 + mh, sy + sc.shape[0])
+        if ox1 > ox0 and oy1 > oy0:
+            win[oy0 - wy0:oy1 - wy0, ox0 - wx0:ox1 - wx0] = sc[oy0 - sy:oy1 - sy, ox0 - sx:ox1 - sx]
+        inter = cv2.matchTemplate(win, m.astype(np.float32), cv2.TM_CCORR)[0]
+        best = float(inter.max())
+        if best <= 0:
+            return 0.0, 0.0
+        lo = hi = int(np.argmax(inter))
+        while lo > 0 and inter[lo - 1] >= best - 0.5:
+            lo -= 1
+        while hi < inter.size - 1 and inter[hi + 1] >= best - 0.5:
+            hi += 1
+        k, sub = (lo + hi) // 2, 0.0
+        if lo == hi and 0 < k < inter.size - 1:
+            a, b, c_ = inter[k - 1], inter[k], inter[k + 1]
+            den = a - 2 * b + c_
+            sub = 0.5 * (a - c_) / den if den < 0 else 0.0
+        iou = best / (m_area + st['s_area'] - best)
+        return float(iou), float((k + sub - R) / ppm)
 
     # -- cycle bookkeeping ---------------------------------------------------------------------------
     def _update_cycle(self, cycle: CycleInfo) -> None:
@@ -1453,14 +1529,54 @@ class GaitFitter:
             return self._skip(fr)
         tm = self._timing(fr.stamp)
         pose, kappa = self._pose_at(tm, fr, self._knee, self._shoulder, self._elbow)
-        q = self._rqi(fr, pose)
+        pose0, u0 = pose, np.array([math.cos(tm['yaw']), math.sin(tm['yaw'])])
         detail = ''
         c = self.config
         r, rp = c.position_search_m, c.phase_search
-        if r > 0 or rp > 0:
-            # Not in the paper: correct the open-loop key-frame timing / placement of this frame by RQI
-            # (a time shift of the motion model within +-phase_search cycles and a slide of the torso along the
-            # heading within +-position_search_m), warm-started from the previous frame's correction.
+        if c.correction == 'template' and (r > 0 or rp > 0):
+            # Not in the paper: place this frame's model on its silhouette. The open-loop placement (pivot foot
+            # on its footprint, key-frame timing) drifts on real walks and cannot follow a panning camera; one
+            # render and a cross-correlation with the silhouette give the best slide along the heading within
+            # +-position_search_m (every shift at once); with phase_search, a golden section over the motion
+            # model's time shift runs that alignment at each of its points.
+            def aligned(dphase: float) -> tuple[float, np.ndarray, dict, float]:
+                t2 = tm if dphase == 0.0 else self._timing(fr.stamp + int(round(dphase * cycle_ns)))
+                p, k = (pose, kappa) if dphase == 0.0 else self._pose_at(t2, fr, self._knee, self._shoulder,
+                                                                        self._elbow)
+                qa, dx = self._align(fr, p, r)
+                p = p.copy()
+                p[:2] += dx * np.array([math.cos(t2['yaw']), math.sin(t2['yaw'])])
+                return qa, p, t2, k
+
+            cycle_ns = self._half_period * 1e9 * 2.0
+            d = 0.0
+            if rp > 0:
+                # The time shift changes slowly: climb from the previous frame's, three points a frame
+                # (a parabola through them, the step bounded by phase_step).
+                h = c.phase_step
+                d0 = min(rp, max(-rp, self._phase_corr))
+                pts = [min(rp, max(-rp, d0 + k * h)) for k in (-1, 0, 1)]
+                res = [aligned(x) for x in pts]
+                qs = [v[0] for v in res]
+                best = int(np.argmax(qs))
+                den = qs[0] - 2 * qs[1] + qs[2]
+                d = pts[best]
+                cand = res[best]
+                if best == 1 and den < 0:
+                    x = d0 + h * 0.5 * (qs[0] - qs[2]) / den
+                    if abs(x - d0) > 1e-4:
+                        v = aligned(x)
+                        if v[0] > cand[0]:
+                            d, cand = x, v
+                self._phase_corr = d
+            else:
+                cand = aligned(0.0)
+            _, pose, tm2, kappa = cand
+            tm = dict(tm, phase_abs=tm2['phase_abs'])
+            detail = f'phase_offset={d:.3f} position_offset_m={float(np.dot(pose[:2] - pose0[:2], u0)):.3f}'
+        elif c.correction == 'search' and (r > 0 or rp > 0):
+            # The older per-frame correction: Nelder-Mead over (time shift, slide), warm-started from the
+            # previous frame's correction (correction_max_evals renders).
             u = np.array([math.cos(tm['yaw']), math.sin(tm['yaw'])])
             hp_ns = self._half_period * 1e9 * 2.0  # one cycle in ns
 
@@ -1475,6 +1591,7 @@ class GaitFitter:
                 self.stats['position_evals'] += 1
                 return self._rqi(fr, pose_of(x)[0])
 
+            q = self._rqi(fr, pose)
             lo = np.array([-rp, -r])
             x0 = np.clip(self._corr if self._corr_key == tm['prev'] else np.zeros(2), lo, -lo)
             if rp > 0 and r > 0:
@@ -1489,7 +1606,6 @@ class GaitFitter:
             if qx > q:
                 pose, tm2, kappa = pose_of(x)
                 tm = dict(tm, phase_abs=tm2['phase_abs'])
-                q = qx
                 self._corr, self._corr_key = x, tm['prev']
                 detail = f'phase_offset={x[0]:.3f} position_offset_m={x[1]:.3f}'
         model = self.renderer.render(pose)
