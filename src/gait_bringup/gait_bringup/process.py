@@ -42,9 +42,10 @@ class Progress:
             sys.stderr.write('\n')
 
 
-#: Fitter parameters of the offline path unless the parameters file sets them: frames wait for the next key
-#: frame and every search finishes in the step that starts it (no frame-time budget offline).
-OFFLINE_FITTER_DEFAULTS = {'release': 'next_key_frame', 'search_budget': 0}
+#: Fitter parameters of the offline path unless the parameters file sets them: the whole sequence is used
+#: (frames held to the end, up to 300, and the factors searched once over all of it) and every search
+#: finishes in the step that starts it (no frame-time budget offline).
+OFFLINE_FITTER_DEFAULTS = {'release': 'end', 'search_budget': 0, 'hold_max_frames': 300}
 
 
 def count_frames(path, topic: str) -> int:
@@ -63,8 +64,8 @@ def process_bag(in_bag, out_bag, *, params=None, image_topic=names.TOPIC_IMAGE, 
 
     params = dict(params if params is not None else load_params())
     if not online:
-        # Offline the whole sequence is there: release each frame once the key frame after it is known and
-        # its searches have run (refined output), unless the parameters file says otherwise.
+        # Offline the whole sequence is there: the fitter uses all of it (see OFFLINE_FITTER_DEFAULTS), unless
+        # the parameters file says otherwise.
         params['gait_fitter'] = {**OFFLINE_FITTER_DEFAULTS, **params.get('gait_fitter', {})}
     pipeline = Pipeline(params)
     summary = RunSummary()

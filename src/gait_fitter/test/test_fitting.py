@@ -393,3 +393,71 @@ def test_key_frame_searches_are_budgeted_per_step():
     for renders, released in per_step:
         assert renders <= cfg.search_budget + released * (cfg.correction_max_evals + 1)
     assert np.mean(_iou(res, masks)) >= 0.8
+
+
+def _aligner(walk, **kw):
+    fitter = GaitFitter(_config(walk, **kw), CAM)
+    fitter._height = walk.body.height_m
+    return fitter
+
+
+@pytest.mark.parametrize('slide_m', [-0.35, -0.08, 0.0, 0.12, 0.4])
+def test_template_alignment_recovers_a_known_slide(slide_m):
+    """The silhouette is the model slid along the heading by a known distance: ``_align`` finds it (to
+    about a search pixel) in one render, and its RQI is ~1."""
+    walk, _ = _walk()
+    pose = walk.poses[20].copy()
+    r = SilhouetteRenderer(walk.body, CAM)
+    moved = pose.copy()
+    moved[:2] += slide_m * np.array([math.cos(pose[3]), math.sin(pose[3])])
+    fitter = _aligner(walk, tune_width=False)
+    fr = fitter._admit(FitInput(0, 0, r.render(moved), CycleInfo((), (), None)))
+    n0 = fitter.stats['renders']
+    q, d = fitter._align(fr, pose, 0.6)
+    assert fitter.stats['renders'] - n0 == 1
+    px_per_m = CAM.K[0, 0] / 5.0 / fitter.config.rqi_downsample  # search pixels per metre at 5 m
+    assert d == pytest.approx(slide_m, abs=1.0 / px_per_m)
+    # search resolution and sampling: ~0.85 for an exact match; never below the unslid pose's
+    assert q > 0.8
+    assert q >= fitter._rqi(fr, pose) - 1e-9
+
+
+def test_template_alignment_slides_a_cut_person_out_of_the_image():
+    """A walker half out of the image: the model pixels outside it do not count, so the best slide puts the
+    model where the person is (partly outside), not wholly inside the image."""
+    walk, _ = _walk()
+    pose = walk.poses[20].copy()
+    r = SilhouetteRenderer(walk.body, CAM)
+    # root at the image's left border: about half the body is outside
+    u_root = CAM.project(pose[:3])[0][0]
+    slide = -(u_root / (CAM.K[0, 0] / 5.0))
+    moved = pose.copy()
+    moved[0] += slide
+    mask = r.render(moved)
+    assert 0 < mask.sum() < 0.7 * r.render(pose).sum()
+    fitter = _aligner(walk, tune_width=False)
+    fr = fitter._admit(FitInput(0, 0, mask, CycleInfo((), (), None)))
+    q, d = fitter._align(fr, pose, 3.0)
+    assert d == pytest.approx(slide, abs=0.03)
+    assert q > 0.6  # the cut silhouette is small, so search-resolution edges weigh more
+
+
+def test_offline_release_holds_the_sequence_and_searches_once():
+    """``release='end'``: nothing is released before flush(); then every frame, the frames between key frames
+    interpolated, with one (whole-sequence) factor search whose frames span the sequence."""
+    walk, masks = _walk(kappa=1.1, knee_scale=1.2)
+    fitter = GaitFitter(_config(walk, release='end', search_budget=0, hold_for_first_search=False), CAM)
+    early = []
+    for inp in _inputs(walk, masks):
+        early += fitter.step(inp)
+    assert early == []
+    spans = [f.index for f, _ in fitter._search_frames()]
+    res = fitter.flush()
+    assert [r.frame_index for r in res] == list(range(walk.n_frames))
+    assert fitter.stats['searches'] == 1
+    kfs = walk.key_frame_indices
+    assert max(spans) - min(spans) >= 0.6 * (kfs[-1] - kfs[0])
+    between = [r for r in res if kfs[0] < r.frame_index < kfs[-1]]
+    assert between and all(r.timing == TIMING_BETWEEN for r in between)
+    assert np.mean(_iou(res, masks)) >= 0.85
+    assert fitter.factors[0] == pytest.approx(1.2, abs=0.15)
