@@ -33,9 +33,15 @@ QOS_STREAM = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE, histo
 #: Static things (URDF): latched for late joiners.
 QOS_LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
-#: Inputs with ``input_qos:=reliable``: the player's and recorder's profile.
+#: Inputs with ``input_qos:=reliable``: the player's (and segmenter's) publisher profile.
 QOS_INPUT_RELIABLE = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                                 history=HistoryPolicy.KEEP_LAST, durability=DurabilityPolicy.VOLATILE)
+#: The nodes' subscriptions with ``input_qos:=reliable``: KEEP_ALL, like the internal streams. With KEEP_LAST
+#: 100 a node whose executor fell 100 images behind under a burst lost the oldest without a trace (the
+#: reader's history overwrote them); a KEEP_ALL reader keeps (and acknowledges) each sample until the
+#: callback takes it, and the callbacks only queue for the worker, which sheds and counts.
+QOS_INPUT_RELIABLE_SUB = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                                    history=HistoryPolicy.KEEP_ALL, durability=DurabilityPolicy.VOLATILE)
 
 
 class ConfigParameters:
@@ -117,11 +123,12 @@ def declare_specs(node, specs) -> dict:
 
 
 def input_qos(kind: str) -> QoSProfile:
-    """Camera input QoS: ``sensor_data`` (best effort, matches any publisher) or ``reliable``."""
+    """Camera input QoS of the node subscriptions: ``sensor_data`` (best effort, matches any publisher) or
+    ``reliable`` (KEEP_ALL: nothing that reached the node is overwritten before its callback took it)."""
     if kind == 'sensor_data':
         return qos_profile_sensor_data
     if kind == 'reliable':
-        return QOS_INPUT_RELIABLE
+        return QOS_INPUT_RELIABLE_SUB
     msg = f"input_qos must be 'sensor_data' or 'reliable', got {kind!r}"
     raise ConfigError(msg)
 
@@ -135,25 +142,61 @@ def qos_warning_callbacks(node, topic: str) -> SubscriptionEventCallbacks:
     return SubscriptionEventCallbacks(incompatible_qos=incompatible)
 
 
+#: The GIL switch interval of the node processes (s). CPython's default (5 ms) lets a worker thread that
+#: runs Python code hold the GIL for 5 ms each time the executor thread gives it up (at every wait and
+#: every C call that releases it), so the executor took a few callbacks per 10 ms and the DDS reader
+#: queues overflowed under a burst; at 0.5 ms the subscription callbacks keep up.
+GIL_SWITCH_INTERVAL_S = 0.0005
+
+
+def share_gil(interval_s: float = GIL_SWITCH_INTERVAL_S) -> None:
+    """Let the executor thread take the GIL back quickly from a busy worker thread (see GIL_SWITCH_INTERVAL_S)."""
+    sys.setswitchinterval(interval_s)
+
+
+def queue_limit(max_backlog: int) -> int:
+    """The hard cap of a SerialWorker queue (messages with their payload) for a given ``max_backlog``."""
+    return max(4 * int(max_backlog), 120)
+
+
 class SerialWorker:
     """Runs a node's processing on one thread, in arrival order, so subscription callbacks return at once.
 
     When more than ``max_backlog`` sheddable items (frames) wait, the oldest are handed to ``handle``
     with ``shed=True``: the node then reports them (status ``shed``) without the expensive work, so an
     overload is absorbed or shed and counted, never silently dropped by DDS queues.
+
+    The queue is bounded in memory: at most ``max_queue`` messages wait with their payload. When it is
+    full (the worker is stuck in one long item while a burst arrives), a new sheddable item is queued as
+    ``stub(kind, msg)`` -- what is needed to report it, e.g. the header -- and handled with
+    ``shed=True`` in its turn (counted in ``refused`` and ``shed``); a new ``droppable`` item (a mask,
+    a camera_info) is dropped and counted in ``dropped``; ``coalesce`` items (timer ticks) are not queued
+    twice. Stubs themselves are capped at ``max_stubs``; beyond that (the worker has not taken an item
+    for that long) an item is lost, counted in ``lost`` and logged.
     """
 
-    def __init__(self, handle, *, max_backlog: int, name: str = 'gait_worker', logger=None) -> None:
+    def __init__(self, handle, *, max_backlog: int, max_queue: int | None = None, stub=None,
+                 max_stubs: int | None = None, name: str = 'gait_worker', logger=None) -> None:
         self.handle = handle
         self.logger = logger
         self.max_backlog = max_backlog
+        self.max_queue = int(max_queue) if max_queue is not None else queue_limit(max_backlog)
+        self.max_stubs = int(max_stubs) if max_stubs is not None else 100 * self.max_queue
+        self.stub = stub
         self._queue: deque = deque()
         self._sheddable = 0
+        self._full = 0  # queued items that hold their payload
+        self._coalesced: dict[str, int] = {}
         self._cv = threading.Condition()
         self._stop = False
         self.shed = 0
+        self.refused = 0
+        self.dropped: dict[str, int] = {}
+        self.lost = 0
+        self.max_queued = 0
         self.errors = 0
         self.last_error = ''
+        self._last_warning = 0.0
         self._thread = threading.Thread(target=self._run, name=name, daemon=True)
         self._thread.start()
 
@@ -161,11 +204,54 @@ class SerialWorker:
     def backlog(self) -> int:
         return self._sheddable
 
-    def submit(self, kind: str, msg, *, sheddable: bool = False) -> None:
+    @property
+    def queued(self) -> int:
+        """Items waiting, stubs included."""
+        return len(self._queue)
+
+    @property
+    def queued_full(self) -> int:
+        """Items waiting with their payload (at most ``max_queue``)."""
+        return self._full
+
+    def submit(self, kind: str, msg, *, sheddable: bool = False, droppable: bool = False,
+               coalesce: bool = False) -> bool:
+        """Queue one item; False when it was not queued (coalesced, dropped or lost -- each counted)."""
+        warn = ''
         with self._cv:
-            self._queue.append((kind, msg, sheddable))
-            self._sheddable += sheddable
-            self._cv.notify()
+            if coalesce and self._coalesced.get(kind):
+                return False
+            full = True
+            if self._full >= self.max_queue and (sheddable or droppable):
+                if droppable:
+                    self.dropped[kind] = self.dropped.get(kind, 0) + 1
+                    return False
+                if len(self._queue) - self._full >= self.max_stubs or self.stub is None:
+                    self.lost += 1
+                    warn = (f'{kind}: worker queue full ({self._full} messages, '
+                            f'{len(self._queue) - self._full} stubs); item lost ({self.lost} so far)')
+                    msg = None
+                else:
+                    msg, full = self.stub(kind, msg), False
+                    self.refused += 1
+            if not warn:
+                self._queue.append((kind, msg, sheddable, full))
+                self._sheddable += sheddable
+                self._full += full
+                if coalesce:
+                    self._coalesced[kind] = self._coalesced.get(kind, 0) + 1
+                self.max_queued = max(self.max_queued, self._full)
+                self._cv.notify()
+        if warn:
+            self._warn(warn)
+            return False
+        return True
+
+    def _warn(self, text: str) -> None:
+        now = time.monotonic()
+        if self.logger is not None and now - self._last_warning > 5.0:
+            self._last_warning = now
+            self.logger.error(text)
 
     def stop(self, timeout: float = 5.0) -> None:
         with self._cv:
@@ -180,9 +266,12 @@ class SerialWorker:
                     self._cv.wait()
                 if self._stop and not self._queue:
                     return
-                kind, msg, sheddable = self._queue.popleft()
-                shed = sheddable and self._sheddable > self.max_backlog
+                kind, msg, sheddable, full = self._queue.popleft()
+                shed = sheddable and (not full or self._sheddable > self.max_backlog)
                 self._sheddable -= sheddable
+                self._full -= full
+                if kind in self._coalesced:
+                    self._coalesced[kind] -= 1
             if shed:
                 self.shed += 1
             try:
@@ -195,6 +284,18 @@ class SerialWorker:
 
                     self.logger.error(f'processing a {kind} message failed: {self.last_error}\n'
                                       + traceback.format_exc())
+
+    def diagnostics(self) -> dict:
+        """The worker's counters for /diagnostics."""
+        d = {'shed': self.shed, 'backlog': self.backlog, 'queued': self.queued, 'max_queued': self.max_queued,
+             'refused_at_cap': self.refused}
+        for kind, n in sorted(self.dropped.items()):
+            d[f'dropped.{kind}'] = n
+        if self.lost:
+            d['lost'] = self.lost
+        if self.errors:
+            d['errors'] = f'{self.errors} (last: {self.last_error})'
+        return d
 
 
 class Diagnostics:
@@ -231,6 +332,7 @@ class Diagnostics:
 
 def run_node(node_factory, args=None) -> int:
     """The Jazzy main(): init, spin, clean shutdown; a bad parameter exits 2 with a one-line message."""
+    share_gil()
     rclpy.init(args=args)
     node = None
     code = 0

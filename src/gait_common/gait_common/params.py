@@ -84,10 +84,13 @@ PUBLISH_MARKERS = ParamSpec('publish_markers', False,
                             boolean('publish_markers'))
 
 MAX_BACKLOG = ParamSpec('max_backlog_frames', 30,
-                        'frames waiting beyond this are shed (status shed, counted) instead of queued without bound',
+                        'frames waiting beyond this are shed (status shed, counted); the worker queue holds at most '
+                        'max(4 x this, 120) messages, beyond that new frames are shed at once and masks dropped '
+                        '(counted)',
                         positive('max_backlog_frames'))
 
 TRACKER_PARAMS = (INPUT_QOS, SYNC_WINDOW, MASK_TIMEOUT, CLOCK_JUMP, MAX_BACKLOG)
-KEYFRAMES_PARAMS = (INPUT_QOS, SYNC_WINDOW, MASK_TIMEOUT, IDLE_FLUSH, CLOCK_JUMP, CAMERA_HEIGHT, CAMERA_PITCH)
+KEYFRAMES_PARAMS = (INPUT_QOS, SYNC_WINDOW, MASK_TIMEOUT, IDLE_FLUSH, CLOCK_JUMP, CAMERA_HEIGHT, CAMERA_PITCH,
+                    MAX_BACKLOG)
 FITTER_PARAMS = (INPUT_QOS, SYNC_WINDOW, MASK_TIMEOUT, IDLE_FLUSH, CLOCK_JUMP, CAMERA_HEIGHT, CAMERA_PITCH,
                  PUBLISH_MODEL_MASK, PUBLISH_MARKERS, MAX_BACKLOG)

@@ -50,17 +50,19 @@ class FitterNode(Node):
         # The URDF of the fitted body, latched for late joiners (robot_state_publisher, RViz, Foxglove).
         self.pub_urdf = self.create_publisher(String, names.TOPIC_ROBOT_DESCRIPTION, QOS_LATCHED)
         self.pub_urdf.publish(String(data=self.processor.robot_description()))
-        self.worker = SerialWorker(self._handle, max_backlog=int(p['max_backlog_frames']), name='gait_fitter',
-                                   logger=self.get_logger())
+        # A GaitCycle is small (a header and the recent key frames, which time the frames after it): refused
+        # at the queue cap it is kept whole and handled as shed.
+        self.worker = SerialWorker(self._handle, max_backlog=int(p['max_backlog_frames']), stub=lambda _k, m: m,
+                                   name='gait_fitter', logger=self.get_logger())
         self.create_subscription(GaitCycle, names.TOPIC_CYCLE, lambda m: self.worker.submit('cycle', m, sheddable=True),
                                  QOS_STREAM)
-        self.create_subscription(Image, names.TOPIC_MASK, lambda m: self.worker.submit('mask', m),
+        self.create_subscription(Image, names.TOPIC_MASK, lambda m: self.worker.submit('mask', m, droppable=True),
                                  input_qos(p['input_qos']),
                                  event_callbacks=qos_warning_callbacks(self, names.TOPIC_MASK))
-        self.create_subscription(CameraInfo, names.TOPIC_CAMERA_INFO, lambda m: self.worker.submit('info', m),
-                                 input_qos(p['input_qos']))
+        self.create_subscription(CameraInfo, names.TOPIC_CAMERA_INFO,
+                                 lambda m: self.worker.submit('info', m, droppable=True), input_qos(p['input_qos']))
         self._last_input = time.monotonic()
-        self.create_timer(0.1, lambda: self.worker.submit('tick', None))
+        self.create_timer(0.1, lambda: self.worker.submit('tick', None, coalesce=True))
         self.diag = Diagnostics(self, 'gait_fitter', self._diag_values)
         self._resets = 0
         self._idle_flushed = False
@@ -128,14 +130,11 @@ class FitterNode(Node):
 
     def _diag_values(self):
         c = self.processor.counters
-        d = {'frames': c.frames, 'fitted': c.fitted, 'resets': c.resets, 'shed': self.worker.shed,
-             'backlog': self.worker.backlog,
+        d = {'frames': c.frames, 'fitted': c.fitted, 'resets': c.resets, **self.worker.diagnostics(),
              'mean_rqi': f'{c.rqi_sum / c.fitted:.3f}' if c.fitted else 'n/a',
              **{f'reason.{k}': v for k, v in c.by_reason.items()}}
         if self.processor.camera_error:
             d['camera'] = self.processor.camera_error
-        if self.worker.errors:
-            d['errors'] = f'{self.worker.errors} (last: {self.worker.last_error})'
         return d
 
 

@@ -98,7 +98,17 @@ class KeyframeProcessor:
         except ConfigError as err:
             self.camera, self.camera_error = None, f'camera_info ignored: {err}'
 
-    def on_tracks(self, msg) -> KeyframeOutputs:
+    def on_tracks(self, msg, *, shed: bool = False) -> KeyframeOutputs:
+        """Accept one Tracks; returns what is released now (the GaitCycle of this or earlier frames).
+
+        ``shed=True`` (the node is overloaded) is the light path: the frame still gets its GaitCycle, with
+        status ``shed``, so the fitter reports it; its trajectory point (if it has one) still feeds the
+        event detector, which is cheap, but its mask is not used (no support refinement, no static foot
+        points), which is where the cost is.
+        """
+        if shed and msg.status == 'ok':
+            msg.status = 'shed'
+            msg.detail = 'dropped under overload: the keyframes node was behind by more than max_backlog_frames'
         out = KeyframeOutputs()
         stamp = stamp_to_ns(msg.header.stamp)
         verdict = self.stamps.check(stamp)

@@ -26,6 +26,11 @@ from gait_tracker.processor import TrackerProcessor
 from gait_tracker.tracking import FeatureTracker, TrackerConfig
 
 
+def _image_stub(_kind: str, msg: Image) -> Image:
+    """What an image refused at the worker's queue cap keeps: its header, for its Tracks (status shed)."""
+    return Image(header=msg.header)
+
+
 class TrackerNode(Node):
     """Thin ROS wrapper around :class:`TrackerProcessor`; processing runs on one worker thread, in order."""
 
@@ -38,15 +43,15 @@ class TrackerNode(Node):
             self.params.config, sync=SyncConfig(window_ns=int(p['sync_window_s'] * 1e9)),
             stamps=StampCheckConfig(clock_jump_ns=int(p['clock_jump_s'] * 1e9)))
         self.pub = self.create_publisher(Tracks, names.TOPIC_TRACKS, QOS_STREAM)
-        self.worker = SerialWorker(self._handle, max_backlog=int(p['max_backlog_frames']), name='gait_tracker',
-                                   logger=self.get_logger())
+        self.worker = SerialWorker(self._handle, max_backlog=int(p['max_backlog_frames']), stub=_image_stub,
+                                   name='gait_tracker', logger=self.get_logger())
         qos = input_qos(p['input_qos'])
         self.create_subscription(Image, names.TOPIC_IMAGE, lambda m: self.worker.submit('image', m, sheddable=True),
                                  qos, event_callbacks=qos_warning_callbacks(self, names.TOPIC_IMAGE))
-        self.create_subscription(Image, names.TOPIC_MASK, lambda m: self.worker.submit('mask', m), qos,
+        self.create_subscription(Image, names.TOPIC_MASK, lambda m: self.worker.submit('mask', m, droppable=True), qos,
                                  event_callbacks=qos_warning_callbacks(self, names.TOPIC_MASK))
         self._last_input = time.monotonic()
-        self.create_timer(0.1, lambda: self.worker.submit('tick', None))
+        self.create_timer(0.1, lambda: self.worker.submit('tick', None, coalesce=True))
         self.diag = Diagnostics(self, 'gait_tracker', self._diag_values)
         self._resets_logged = 0
 
@@ -80,11 +85,9 @@ class TrackerNode(Node):
 
     def _diag_values(self):
         c = self.processor.counters
-        d = {'images': c.images, 'tracks_out': c.outputs, 'resets': c.resets, 'shed': self.worker.shed,
-             'backlog': self.worker.backlog, 'pending_mask': self.processor.sync.pending,
+        d = {'images': c.images, 'tracks_out': c.outputs, 'resets': c.resets,
+             'pending_mask': self.processor.sync.pending, **self.worker.diagnostics(),
              **{f'status.{k}': v for k, v in c.by_status.items()}}
-        if self.worker.errors:
-            d['errors'] = f'{self.worker.errors} (last: {self.worker.last_error})'
         return d
 
     def destroy_node(self) -> None:

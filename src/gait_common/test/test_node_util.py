@@ -1,0 +1,164 @@
+"""SerialWorker (the nodes' processing thread): shedding, the hard queue cap, accounting; the GIL setting."""
+
+from __future__ import annotations
+
+import sys
+import threading
+import time
+
+import pytest
+
+from gait_common.node_util import GIL_SWITCH_INTERVAL_S, SerialWorker, queue_limit, share_gil
+
+PAYLOAD = 100_000  # bytes: an image-sized message
+
+
+class Frame:
+    def __init__(self, i: int, payload: bool = True) -> None:
+        self.i = i
+        self.data = bytes(PAYLOAD) if payload else b''
+
+
+def _stub(_kind: str, msg: Frame) -> Frame:
+    return Frame(msg.i, payload=False)
+
+
+class Blocked:
+    """A handle that blocks on the first item until released, then records every call."""
+
+    def __init__(self) -> None:
+        self.release = threading.Event()
+        self.started = threading.Event()
+        self.calls: list[tuple[str, int, bool, int]] = []  # kind, index, shed, payload size
+
+    def __call__(self, kind: str, msg, shed: bool) -> None:
+        if not self.started.is_set():
+            self.started.set()
+            self.release.wait(10)
+        self.calls.append((kind, getattr(msg, 'i', -1), shed, len(getattr(msg, 'data', b''))))
+
+
+def _drain(worker: SerialWorker, handle: Blocked, n: int, timeout: float = 10.0) -> None:
+    deadline = time.monotonic() + timeout
+    while len(handle.calls) < n and time.monotonic() < deadline:
+        time.sleep(0.01)
+    worker.stop()
+
+
+def test_queue_is_bounded_while_the_worker_is_stuck():
+    """A burst while the worker is stuck in one long item: at most max_queue messages keep their payload."""
+    handle = Blocked()
+    w = SerialWorker(handle, max_backlog=5, max_queue=20, stub=_stub)
+    w.submit('frame', Frame(0), sheddable=True)
+    assert handle.started.wait(5)
+    n = 2000
+    for i in range(1, n):
+        w.submit('frame', Frame(i), sheddable=True)
+        w.submit('mask', Frame(i), droppable=True)
+    # Without the cap all 2 x 2000 messages (400 MB of payload here) would wait.
+    assert w.queued_full <= 20
+    assert sum(len(m.data) for _, m, _, _ in list(w._queue)) <= 20 * PAYLOAD
+    assert w.max_queued <= 20
+    handle.release.set()
+    frames = n
+    masks_kept = (n - 1) - w.dropped.get('mask', 0)
+    _drain(w, handle, frames + masks_kept)
+
+    got = [c for c in handle.calls if c[0] == 'frame']
+    # Every frame is handed over exactly once, in order; the ones past the cap without their payload, as shed.
+    assert [c[1] for c in got] == list(range(n))
+    refused = [c for c in got if c[3] == 0]
+    assert len(refused) == w.refused > 0
+    assert all(c[2] for c in refused)
+    assert w.shed == sum(c[2] for c in got)
+    # Masks past the cap are dropped and counted, never silently.
+    assert len([c for c in handle.calls if c[0] == 'mask']) + w.dropped['mask'] == n - 1
+    assert w.lost == 0 and w.errors == 0
+
+
+def test_items_below_the_cap_are_only_shed_beyond_max_backlog():
+    handle = Blocked()
+    w = SerialWorker(handle, max_backlog=5, max_queue=1000, stub=_stub)
+    w.submit('frame', Frame(0), sheddable=True)
+    assert handle.started.wait(5)
+    for i in range(1, 50):
+        w.submit('frame', Frame(i), sheddable=True)
+    assert w.refused == 0 and w.queued_full == 49
+    handle.release.set()
+    _drain(w, handle, 50)
+    shed = [c[1] for c in handle.calls if c[2]]
+    assert len(shed) == 49 - 5  # the oldest, until max_backlog wait
+    assert all(c[3] == PAYLOAD for c in handle.calls)
+
+
+def test_stubs_are_capped_too_and_what_is_lost_is_counted():
+    handle = Blocked()
+    w = SerialWorker(handle, max_backlog=1, max_queue=3, stub=_stub, max_stubs=10)
+    w.submit('frame', Frame(0), sheddable=True)
+    assert handle.started.wait(5)
+    accepted = sum(w.submit('frame', Frame(i), sheddable=True) for i in range(1, 101))
+    assert accepted == 3 + 10
+    assert w.lost == 100 - 13
+    handle.release.set()
+    _drain(w, handle, 14)
+    assert len(handle.calls) == 14
+
+
+def test_ticks_coalesce_and_control_items_are_never_dropped():
+    handle = Blocked()
+    w = SerialWorker(handle, max_backlog=1, max_queue=2, stub=_stub)
+    w.submit('frame', Frame(0), sheddable=True)
+    assert handle.started.wait(5)
+    for _ in range(50):
+        w.submit('tick', None, coalesce=True)
+    for i in range(5):
+        w.submit('frame', Frame(i + 1), sheddable=True)
+    w.submit('config', None)
+    handle.release.set()
+    _drain(w, handle, 1 + 1 + 5 + 1)
+    kinds = [c[0] for c in handle.calls]
+    assert kinds.count('tick') == 1
+    assert kinds.count('config') == 1
+    assert kinds.count('frame') == 6
+
+
+def test_queue_limit_is_beyond_max_backlog():
+    for b in (1, 30, 1000):
+        assert queue_limit(b) > b
+    # The end-to-end tests switch shedding off with a huge max_backlog; the cap must not switch it back on.
+    assert queue_limit(100000) >= 100000
+
+
+def test_share_gil_lets_a_waiting_thread_in_quickly():
+    """With a worker thread busy in Python, each GIL hand-back costs up to the switch interval (5 ms by default).
+
+    The executor thread hands the GIL back at every wait and C call, so at 5 ms it took only a few
+    callbacks per 10 ms and the DDS reader queues overflowed under a burst.
+    """
+    old = sys.getswitchinterval()
+    stop = threading.Event()
+
+    def busy() -> None:
+        x = 0
+        while not stop.is_set():
+            x += 1
+
+    def hand_backs(k: int = 100) -> float:
+        t0 = time.perf_counter()
+        for _ in range(k):
+            time.sleep(0)  # releases the GIL; taking it back waits for the busy thread to yield it
+        return time.perf_counter() - t0
+
+    t = threading.Thread(target=busy, daemon=True)
+    try:
+        sys.setswitchinterval(0.005)
+        t.start()
+        slow = hand_backs()
+        share_gil()
+        assert sys.getswitchinterval() == pytest.approx(GIL_SWITCH_INTERVAL_S)
+        fast = hand_backs()
+    finally:
+        stop.set()
+        t.join()
+        sys.setswitchinterval(old)
+    assert fast < 0.5 * slow, (fast, slow)

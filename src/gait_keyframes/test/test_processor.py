@@ -1,0 +1,98 @@
+"""KeyframeProcessor at the message level: one GaitCycle per Tracks, and the shed (overload) path."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from sensor_msgs.msg import Image
+
+from gait_common.msgconv import set_stamp
+from gait_keyframes.processor import KeyframeProcessor
+from gait_msgs.msg import Tracks
+
+START_NS = 1_000_000_000_000
+PERIOD_NS = 33_333_333
+HALF = 14  # frames per half cycle of the bob
+
+
+def _tracks(i: int) -> Tracks:
+    m = Tracks()
+    set_stamp(m.header.stamp, START_NS + i * PERIOD_NS)
+    m.header.frame_id = 'camera'
+    m.frame_index = i
+    m.status = 'ok'
+    m.has_mask = True
+    m.homography = np.eye(3).ravel().tolist()
+    m.has_trajectory = True
+    m.trajectory_x = 100.0 + i
+    m.trajectory_y = 100.0 + 5.0 * math.cos(2 * math.pi * i / (2 * HALF))
+    return m
+
+
+def _mask(i: int) -> Image:
+    m = Image()
+    set_stamp(m.header.stamp, START_NS + i * PERIOD_NS)
+    m.height, m.width, m.encoding, m.step = 48, 32, 'mono8', 32
+    a = np.zeros((48, 32), np.uint8)
+    a[10:46, 12:20] = 255
+    m.data = a.tobytes()
+    return m
+
+
+class Spy(KeyframeProcessor):
+    """Counts the masks the (expensive) mask path receives."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.masks_used = 0
+        support_add = self.support.add
+
+        def add(index, stamp, mask):
+            self.masks_used += mask is not None
+            support_add(index, stamp, mask)
+        self.support.add = add
+
+
+def _run(shed_every: int, n: int = 120):
+    p = Spy()
+    cycles = []
+    for i in range(n):
+        out = p.on_mask(_mask(i))
+        cycles += out.cycles
+        out = p.on_tracks(_tracks(i), shed=(shed_every > 0 and i % shed_every == 1))
+        cycles += out.cycles
+    out = p.flush()
+    cycles += out.cycles
+    return p, cycles
+
+
+def test_every_tracks_gets_one_cycle_and_shed_frames_say_so():
+    p, cycles = _run(shed_every=3)
+    assert [c.frame_index for c in cycles] == list(range(120))
+    shed = [c for c in cycles if c.status == 'shed']
+    assert [c.frame_index for c in shed] == [i for i in range(120) if i % 3 == 1]
+    # The fitter tells the shed frames apart by their detail (the soak counts them by node).
+    assert all('the keyframes node was behind' in c.detail for c in shed)
+    assert all(c.status == 'ok' for c in cycles if c not in shed)
+    # The shed frames' masks are not used (that is where the cost is) ...
+    assert p.masks_used == 120 - len(shed)
+
+
+def test_shed_frames_keep_the_trajectory_events():
+    """... but their trajectory points still feed the event detector: the key frames come as without load
+    (+-1 frame: the double-support refinement has no mask for the shed frames)."""
+    _, clean = _run(shed_every=0)
+    _, loaded = _run(shed_every=3)
+    kf = [[k.frame_index for k in c.key_frames] for c in (clean[-1], loaded[-1])]
+    assert len(kf[0]) == len(kf[1]) >= 3
+    assert all(abs(a - b) <= 1 for a, b in zip(*kf, strict=True)), kf
+
+
+def test_a_shed_frame_with_a_problem_keeps_its_reason():
+    p = KeyframeProcessor()
+    m = _tracks(0)
+    m.status, m.detail = 'bad_encoding', 'x'
+    p.on_mask(_mask(0))
+    (c,) = p.on_tracks(m, shed=True).cycles
+    assert c.status == 'bad_encoding'
