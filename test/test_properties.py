@@ -343,12 +343,6 @@ def test_event_detector_finds_extrema_where_they_are(half, amp, phase, n):
         assert e.confirmed_frame_index - e.frame_index <= det.lag_frames
 
 
-@pytest.mark.xfail(strict=True, reason='gait_keyframes.events.GaitEventDetector._evaluate tests "F is the extreme '
-                   'of z over F+-m" with z detrended by the slope of the *current* call: F and F+1 of a flat-topped '
-                   'extremum are judged under different slopes and both rejected (e.g. y = 100 + 5 cos(2 pi (f/14 '
-                   '- 0.25)): the valley at 31/32 is lost, the key-frame period stays wrong and no key frame is '
-                   'found after frame 18 while peaks go on; 13 of 204 clean bobs fail; fine with '
-                   'detrend_window_frames=0)')
 @FAST
 @given(**CLEAN_BOBS)
 def test_event_detector_alternates_on_a_clean_bob(half, amp, phase, n):

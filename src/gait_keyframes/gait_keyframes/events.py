@@ -19,7 +19,9 @@ Online version, frame by frame, with a fixed confirmation lag:
    strongly drifting walk are therefore not detrended).
 3. **Extrema** -- frame ``F`` is a candidate when ``z(F)`` is the extreme of ``z`` over
    ``F +- (min_separation_frames - 1)`` (so the derivative of ``z`` changes sign at ``F``; ties go to
-   the earliest frame).
+   the earliest frame). The slope moves from call to call, so each pair of frames is compared under
+   one slope, that of the earlier frame's evaluation: the frames of a flat-topped extremum cannot both
+   lose to each other.
 4. **Prominence** -- the candidate is kept only if ``z`` falls away from it by at least the threshold
    on *both* sides: on the left back to the previous event of the other kind (past data costs no lag),
    on the right within ``confirm_window_frames``. The threshold is
@@ -219,6 +221,8 @@ class GaitEventDetector:
         self._raw = np.full(cap, np.nan)
         self._smooth = np.full(cap, np.nan)
         self._stamp = np.full(cap, -1, dtype=np.int64)
+        # The drift slope each frame was evaluated under (candidate test of its right-hand neighbours).
+        self._eval_slope = np.full(cap, np.nan)
         self._first: int | None = None
         self._last: int | None = None
         self._next_smooth: int | None = None  # next frame whose smoothed value is to be computed
@@ -343,11 +347,13 @@ class GaitEventDetector:
                 self._raw[s] = math.nan
                 self._smooth[s] = math.nan
                 self._stamp[s] = -1
+                self._eval_slope[s] = math.nan
         s = self._slot(f)
         self._slot_frame[s] = f
         self._raw[s] = y
         self._smooth[s] = math.nan
         self._stamp[s] = stamp
+        self._eval_slope[s] = math.nan
         self._last = f
 
     def _get(self, arr: np.ndarray, f0: int, f1: int) -> np.ndarray:
@@ -457,13 +463,23 @@ class GaitEventDetector:
         if not math.isfinite(s[i]):
             return None
         z = s - slope * (np.arange(lo, F + W + 1) - F)
+        # F against an earlier frame G within m is judged under the slope G was evaluated under, as G was
+        # judged against F: each pair is compared under one slope from both sides. (With the slope of the
+        # current call on both sides, the two frames of a flat-topped extremum, judged one call apart
+        # under slightly different slopes, could each lose to the other, and the extremum was missed.)
+        j0 = max(0, i - m)
+        g = np.arange(lo + j0, F)
+        g_slope = self._get(self._eval_slope, lo + j0, F - 1) if g.size else np.zeros(0)
+        g_slope = np.where(np.isfinite(g_slope), g_slope, slope)
+        dz_left = (s[j0:i] - s[i]) - g_slope * (g - F)  # z(G) - z(F) under G's slope
+        self._eval_slope[self._slot(F)] = slope
         thresh = max(self.config.min_prominence_px, self.config.noise_factor * self._noise)
         with np.errstate(invalid='ignore'):
             for kind, sign in ((KEY_FRAME, 1.0), (PEAK, -1.0)):
                 zz = sign * z
                 zc = zz[i]
                 # Extreme over +-m (so the derivative changes sign at F); ties go to the earliest frame.
-                if np.any(zz[max(0, i - m):i] >= zc) or np.any(zz[i + 1:i + m + 1] > zc):
+                if np.any(sign * dz_left >= 0) or np.any(zz[i + 1:i + m + 1] > zc):
                     continue
                 other = self._last_event.get(PEAK if kind == KEY_FRAME else KEY_FRAME)
                 # (a few frames more, as the other event's own sample may be a gap)

@@ -137,6 +137,28 @@ def test_events_exactly_once_and_alternating():
     assert frames == sorted(frames)
 
 
+def test_flat_topped_extremum_is_not_lost():
+    """y = 100 + 5 cos(2 pi (f/14 - 0.25)): the maximum at 31.5 lies on two equal frames, 31 and 32.
+
+    Judged one call apart under slightly different drift slopes, each of the two used to lose to the
+    other: that key frame was missed, the key-frame period stayed wrong and no key frame came after
+    frame 18 while the peaks went on (13 of 204 random clean bobs failed this way).
+    """
+    det = GaitEventDetector()
+    events = []
+    for f in range(200):
+        events += det.step(f, f * 40_000_000, 100.0 + 5.0 * math.cos(2 * math.pi * (f / 14 - 0.25)))
+    kinds = [e.kind for e in events]
+    assert all(a != b for a, b in itertools.pairwise(kinds)), [(e.kind, e.frame_index) for e in events]
+    keys = [e.frame_index for e in events if e.kind == KEY_FRAME]
+    assert 32 in keys or 31 in keys
+    # Every maximum (3.5 + 14 k) found to within a frame, up to the confirmation lag before the end.
+    for k in range(0, 14):
+        t = 3.5 + 14 * k
+        if t < 200 - det.lag_frames - 1:
+            assert any(abs(f - t) <= 1.0 for f in keys), (t, keys)
+
+
 def test_deterministic_and_reset_replays():
     y = bob(200, 14, seed=9)
     a, det = run(y)
