@@ -265,3 +265,122 @@ def test_mismatched_qos_is_reported_not_silent(default_bag, fast_params, tmp_pat
         assert 'incompatible QoS' in logs[name], (name, logs[name][-2000:])
         assert 'input_qos:=sensor_data' in logs[name]
     assert names.TOPIC_IMAGE in logs['tracker'] and names.TOPIC_MASK in logs['fitter']
+
+
+# -- load ---------------------------------------------------------------------------------------------------
+def test_a_10x_burst_is_shed_and_every_frame_accounted_for(tmp_path):
+    """A burst at 10x the nominal rate (the soak's, shortened): each image ends in exactly one FrameStatus.
+
+    Before the keyframes node had a worker and the reliable inputs were KEEP_ALL, a 10 s burst left 8 to 387
+    of 3000 images with no status at all (lost in a DDS reader's history or behind a starved callback).
+    """
+    from gait_bringup.soak import SHED_STAGES, run_soak
+
+    r = run_soak(minutes=0.25, fps=30.0, burst=True, burst_factor=10.0, burst_seconds=5.0, settle_s=5.0,
+                 domain_id=DOMAIN_ID, log_dir=tmp_path / 'logs', spec=BagSpec(n_frames=LEG_FRAMES, fps=30.0),
+                 progress=lambda _line: None)
+    logs = {p.name: p.read_text(errors='replace')[-2000:] for p in (tmp_path / 'logs').glob('*.log')}
+    assert all(c in (0, -2, 130) for c in r.returncodes.values()), (r.returncodes, logs)
+    soak, burst = r.phases
+    assert burst.frames >= 1400
+    for ph in (soak, burst):
+        assert ph.unaccounted == 0, (ph.name, ph.frames, ph.with_status, ph.tracks, ph.cycles, logs)
+    assert r.duplicates == 0
+    # The chain cannot keep up with 300 fps here: it sheds, and says which node shed what.
+    assert burst.shed > 0
+    assert sum(burst.shed_by.get(k, 0) for k in SHED_STAGES) == burst.shed, burst.shed_by
+    for name, text in logs.items():
+        assert 'Traceback' not in text and 'item lost' not in text, (name, text)
+
+
+def _rclpy_node(name: str):
+    import rclpy
+
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=DOMAIN_ID)
+    return context, rclpy.create_node(name, context=context)
+
+
+def _wait(cond, timeout: float = 20.0) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if cond():
+            return True
+        time.sleep(0.05)
+    return False
+
+
+def test_reliable_input_keeps_what_a_busy_node_has_not_taken_yet():
+    """``input_qos:=reliable``: 300 images arrive while the node's executor is busy; none is overwritten.
+
+    With the former KEEP_LAST 100 subscription, only the last 100 were left when the callbacks ran.
+    """
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from sensor_msgs.msg import Image
+
+    from gait_common.node_util import QOS_INPUT_RELIABLE, input_qos
+
+    context, node = _rclpy_node('gait_qos_test')
+    try:
+        got: list[int] = []
+        pub = node.create_publisher(Image, 'qos_test/image', QOS_INPUT_RELIABLE)  # the player's profile
+        sub = node.create_subscription(Image, 'qos_test/image', lambda m: got.append(m.header.stamp.sec),
+                                       input_qos('reliable'))
+        assert _wait(lambda: pub.get_subscription_count() >= 1 and sub.get_publisher_count() >= 1)
+        time.sleep(0.5)
+        msg = Image(height=48, width=64, encoding='mono8', step=64, data=bytes(64 * 48))
+        for i in range(300):  # nobody spins meanwhile: the executor is "busy"
+            msg.header.stamp.sec = i
+            pub.publish(msg)
+            time.sleep(0.002)
+        time.sleep(1.0)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        end = time.monotonic() + 10
+        while len(got) < 300 and time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.1)
+        executor.shutdown()
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+    assert got == list(range(300))
+
+
+def test_record_writes_what_it_received_before_sigterm(tmp_path):
+    """`record` stopped by SIGTERM right after a fast burst: every message delivered to it is in the bag."""
+    import signal
+    import subprocess
+
+    import rclpy
+    from std_msgs.msg import String
+
+    from gait_bringup.bagio import read_raw
+    from gait_bringup.live import find_executable
+    from gait_common.node_util import QOS_STREAM
+
+    env = dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN_ID), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    out = tmp_path / 'rec'
+    proc = subprocess.Popen([find_executable('gait_bringup', 'record'), '-o', str(out), 'rec_test/data'],
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+    context, node = _rclpy_node('gait_record_test')
+    try:
+        pub = node.create_publisher(String, 'rec_test/data', QOS_STREAM)
+        assert _wait(lambda: pub.get_subscription_count() >= 1, 30), proc.stdout.read1().decode() \
+            if proc.poll() is not None else 'recorder not matched'
+        time.sleep(0.5)
+        n = 3000
+        for i in range(n):
+            pub.publish(String(data=f'{i:06d}' + 'x' * 2000))
+        # KEEP_ALL: publish returns once the sample is in the writer; wait until the reader has it all.
+        assert _wait(lambda: pub.wait_for_all_acked(rclpy.duration.Duration(seconds=0.1)), 30)
+        proc.send_signal(signal.SIGTERM)
+        text = proc.communicate(timeout=60)[0].decode()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+    assert proc.returncode == 0, text
+    assert sum(1 for _ in read_raw(out)) == n, text

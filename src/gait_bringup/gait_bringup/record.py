@@ -1,4 +1,8 @@
-"""`ros2 run gait_bringup record -o OUT TOPIC...`: record topics to an MCAP rosbag2 directory."""
+"""`ros2 run gait_bringup record -o OUT TOPIC...`: record topics to an MCAP rosbag2 directory.
+
+SIGTERM stops it cleanly: what has already reached its subscriptions is written (until 1 s without a
+message), then the bag is closed.
+"""
 
 from __future__ import annotations
 
@@ -53,6 +57,18 @@ class Recorder:
         return cb
 
 
+def drain(rec: Recorder, spin_once, *, idle_s: float = 1.0, max_s: float = 20.0) -> None:
+    """After SIGTERM: write what has already reached the subscriptions (until ``idle_s`` without a message).
+
+    A recorder that fell behind under a burst still holds messages in its (KEEP_ALL) readers; stopping at
+    once lost them from the recording although they had been delivered.
+    """
+    end = time.monotonic() + max_s
+    rec.last_message = time.monotonic()
+    while time.monotonic() - rec.last_message < idle_s and time.monotonic() < end:
+        spin_once()
+
+
 def main(argv=None) -> int:
     import rclpy
     from rclpy.executors import ExternalShutdownException
@@ -85,6 +101,8 @@ def main(argv=None) -> int:
                     break
                 if args.idle_timeout and rec.counts and now - rec.last_message > args.idle_timeout:
                     break
+            if stop['now']:
+                drain(rec, lambda: rclpy.spin_once(node, timeout_sec=0.05))
             missing = [t for t in rec.wanted if t not in rec.subs]
         for topic in rec.wanted:
             print(f'{topic}: {rec.counts.get(topic, 0)} messages')

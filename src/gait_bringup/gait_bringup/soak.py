@@ -270,6 +270,8 @@ class PhaseStats:
     #: Images of this phase seen on gait/tracks and gait/cycle (where the unaccounted ones were lost).
     tracks: int = 0
     cycles: int = 0
+    #: Shed frames by the node that shed them.
+    shed_by: dict[str, int] = field(default_factory=dict)
 
     @property
     def achieved_fps(self) -> float:
@@ -354,10 +356,23 @@ RECORDED = (names.TOPIC_STATUS, names.TOPIC_TRACKS, names.TOPIC_CYCLE, names.TOP
 @dataclass
 class Recording:
     reasons: dict[int, str] = field(default_factory=dict)  # stamp -> 'fitted' or the skip reason
+    shed_by: dict[int, str] = field(default_factory=dict)  # stamp of a shed frame -> the node that shed it
     duplicates: int = 0
     stream_stamps: dict[str, set[int]] = field(default_factory=dict)
     joint_states: int = 0
     report: str = ''
+
+
+#: The nodes that shed, as named in the status detail of a shed frame ("the tracker was behind ...").
+SHED_STAGES = ('tracker', 'keyframes', 'fitter')
+
+
+def shed_stage(detail: str) -> str:
+    """The node that shed a frame, from its FrameStatus detail (``other`` when none is named)."""
+    for stage in SHED_STAGES:
+        if f'the {stage}' in detail:
+            return stage
+    return 'other'
 
 
 def read_recording(path) -> Recording:
@@ -376,6 +391,8 @@ def read_recording(path) -> Recording:
             if stamp in rec.reasons:
                 rec.duplicates += 1
             rec.reasons[stamp] = 'fitted' if m.outcome == FrameStatus.OUTCOME_FITTED else m.reason
+            if m.reason == FrameStatus.REASON_SHED:
+                rec.shed_by[stamp] = shed_stage(m.detail)
         elif topic in rec.stream_stamps:
             rec.stream_stamps[topic].add(_cdr_stamp(raw))
         elif topic == names.TOPIC_JOINT_STATES:
@@ -504,6 +521,8 @@ def run_soak(*, minutes: float = 10.0, fps: float = 30.0, burst: bool = False, b
             if r is not None:
                 ph.with_status += 1
                 ph.by_reason[r] = ph.by_reason.get(r, 0) + 1
+                if s in rec.shed_by:
+                    ph.shed_by[rec.shed_by[s]] = ph.shed_by.get(rec.shed_by[s], 0) + 1
         ph.tracks = len(ph.stamps & rec.stream_stamps[names.TOPIC_TRACKS])
         ph.cycles = len(ph.stamps & rec.stream_stamps[names.TOPIC_CYCLE])
     joint_states, total, duplicates = rec.joint_states, len(rec.reasons), rec.duplicates
@@ -592,6 +611,9 @@ def report_lines(r: SoakResult) -> list[str]:
         skips = {k: v for k, v in sorted(ph.by_reason.items()) if k not in ('fitted',)}
         if skips:
             lines.append(f'\n{ph.name} skip reasons: ' + ', '.join(f'{k} {v}' for k, v in skips.items()))
+        if ph.shed:
+            lines.append(f'\n{ph.name}: {ph.shed} shed, by the node that shed them: '
+                         + ', '.join(f'{k} {ph.shed_by[k]}' for k in (*SHED_STAGES, 'other') if ph.shed_by.get(k)))
     lines += ['', f'JointStates received: {r.joint_states}; statuses received: {r.status_total}', '']
     for name, ok, detail in r.verdicts:
         lines.append(f'- {"PASS" if ok else "FAIL"}: {name} -- {detail}')
@@ -607,7 +629,9 @@ def write_doc(path: Path, r: SoakResult) -> None:
         'is the synthetic walker walking right and back, looped and re-stamped so that the stamps never '
         'jump back. Memory is `VmRSS`, CPU is user + system time of each node process (100 % = one core). '
         'The slope is a least-squares fit over the samples after the warm-up. "Unaccounted" images have no '
-        'FrameStatus at all (lost in a queue); shed ones have one with reason `shed`.',
+        'FrameStatus at all (lost in a queue); shed ones have one with reason `shed`, and its detail names '
+        'the node that shed it (each node sheds beyond `max_backlog_frames` waiting frames; see '
+        '[design.md](design.md#overload)).',
         '',
         *report_lines(r),
         '',
