@@ -24,3 +24,9 @@ bench-quick: setup $(BENCH_STAMP)
 
 distclean-bench:
 	rm -rf $(BENCH_VENV)
+
+# `make bench-fitting` (issue #4 item 8): joint RMSE / IoU / CPU of key-frame tuning, per-frame mode and the
+# untuned prior on rendered DeepMimic and synthetic walks (+ CASIA IoU) -> docs/fitting.md, docs/bench/fitting_*.png
+.PHONY: bench-fitting
+bench-fitting: setup
+	$(RUN) python -m gait_fitter.bench_fitting
