@@ -141,10 +141,18 @@ class Pipeline:
 
     def finish(self) -> list[tuple[str, object]]:
         """End of input: release everything still waiting, stage by stage."""
-        out = self._after_tracker(self.tracker.flush())
-        out += self._after_keyframes(self.keyframes.flush())
-        out += self._fitter_out(self.fitter.flush())
-        return out
+        t0 = time.process_time()
+        tracks = self.tracker.flush()
+        self.times.tracker += time.process_time() - t0
+        out = self._after_tracker(tracks)
+        t0 = time.process_time()
+        kout = self.keyframes.flush()
+        self.times.keyframes += time.process_time() - t0
+        out += self._after_keyframes(kout)
+        t0 = time.process_time()
+        fout = self.fitter.flush()  # offline (release 'end') most of the fitting happens here
+        self.times.fitter += time.process_time() - t0
+        return out + self._fitter_out(fout)
 
     # -- cascade -----------------------------------------------------------------------------------
     def _after_tracker(self, tracks) -> list[tuple[str, object]]:

@@ -689,8 +689,10 @@ class GaitFitter:
                 else:
                     out.append(self._skip(h))
             return out
-        self._prepare()
-        self._run_jobs(self.config.search_budget)
+        deferred = self.config.release == 'end' and not self._searched and len(self._held) < self.config.hold_max_frames
+        if not deferred:  # offline ('end') the searches wait for the whole sequence (or a hold overflow)
+            self._prepare()
+            self._run_jobs(self.config.search_budget)
         self._held.append(fr)
         if self._warmup and len(self._held) <= self.config.hold_max_frames:
             return out  # the first key frame's searches are still running: hold
@@ -723,8 +725,11 @@ class GaitFitter:
             self._prepare()
             self._run_jobs(0)
             self._warmup = False
-            if self.config.release == 'end' and self.config.tune_factors and self._held:
-                self._queue(2, self._factor_job(full=True))
+            if self.config.release == 'end' and self._held:
+                if self.config.tune_factors:
+                    self._queue(2, self._factor_job(full=True))  # then the key instants (_refine_times)
+                else:
+                    self._refine_times(redo=True)
                 self._run_jobs(0)
         while self._held:
             h = self._held.popleft()
@@ -1103,8 +1108,9 @@ class GaitFitter:
         new_kf = self._new_kf
         self._new_kf = False
         self._update_feet(yaw)
-        self._refine_times(redo=False)
         c = self.config
+        if c.release != 'end' or self._searched:  # offline the key instants follow the factor search
+            self._refine_times(redo=False)
         if c.tune_factors and c.release != 'end' and (new_kf or not self._searched) and (
                 c.refine_online or not self._searched):
             if self._factor_job_queued:
@@ -1183,7 +1189,13 @@ class GaitFitter:
 
     def _assign_job(self, yaw: float):
         c = self.config
-        frames = [f for f in self._window if f.valid][-c.search_max_frames:][::-1][::c.search_subsample][::-1]
+        offline = c.release == 'end'
+        if offline:  # the whole sequence: frames spread over it (the person whole), twice the search's
+            valid = [f for f in self._window if f.valid and not f.partial] or [f for f in self._window if f.valid]
+            n = 2 * c.search_max_frames
+            frames = valid[::max(1, math.ceil(len(valid) / n))][:n]
+        else:  # online: the frames just seen, around the first key frame
+            frames = [f for f in self._window if f.valid][-c.search_max_frames:][::-1][::c.search_subsample][::-1]
         if not frames:
             self._set_phase0(c.first_key_frame_phase)
             self._assign_queued = False
@@ -1193,7 +1205,7 @@ class GaitFitter:
             poses = []
             for h in hyps:
                 self._set_phase0(h)
-                self._update_feet(yaw, quick=True)
+                self._update_feet(yaw, quick=True)  # footprints where known, else the feet extent
                 poses.append([(f, self._pose_at(self._timing(f.stamp), f, self._knee, self._shoulder, self._elbow)[0])
                               for f in frames])
             self._set_phase0(hyps[0])
