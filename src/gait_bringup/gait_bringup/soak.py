@@ -146,9 +146,13 @@ class LoopPlayer:
         from rclpy.qos import qos_profile_sensor_data
         from sensor_msgs.msg import CameraInfo, Image
 
-        from gait_common.node_util import QOS_INPUT_RELIABLE
+        from gait_common.node_util import QOS_INPUT_KEEP_ALL
 
-        profile = QOS_INPUT_RELIABLE if qos == 'reliable' else qos_profile_sensor_data
+        # Reliable and KEEP_ALL like the nodes' subscriptions: a KEEP_LAST writer discards a sample that a
+        # reader has not acknowledged yet once it is that many samples ahead (under a burst, on a loaded
+        # machine, the nodes' DDS threads fall behind), and the image is lost without a trace. KEEP_ALL
+        # waits instead; the achieved rate in the report shows when it had to.
+        profile = QOS_INPUT_KEEP_ALL if qos == 'reliable' else qos_profile_sensor_data
         self.walk = walk
         self.pub_info = node.create_publisher(CameraInfo, names.TOPIC_CAMERA_INFO, profile)
         self.pub_image = node.create_publisher(Image, names.TOPIC_IMAGE, profile)

@@ -33,15 +33,16 @@ QOS_STREAM = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE, histo
 #: Static things (URDF): latched for late joiners.
 QOS_LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
-#: Inputs with ``input_qos:=reliable``: the player's (and segmenter's) publisher profile.
+#: Inputs with ``input_qos:=reliable``: the publisher profile of `play` and the segmenter.
 QOS_INPUT_RELIABLE = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                                 history=HistoryPolicy.KEEP_LAST, durability=DurabilityPolicy.VOLATILE)
 #: The nodes' subscriptions with ``input_qos:=reliable``: KEEP_ALL, like the internal streams. With KEEP_LAST
 #: 100 a node whose executor fell 100 images behind under a burst lost the oldest without a trace (the
 #: reader's history overwrote them); a KEEP_ALL reader keeps (and acknowledges) each sample until the
-#: callback takes it, and the callbacks only queue for the worker, which sheds and counts.
-QOS_INPUT_RELIABLE_SUB = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
-                                    history=HistoryPolicy.KEEP_ALL, durability=DurabilityPolicy.VOLATILE)
+#: callback takes it, and the callbacks only queue for the worker, which sheds and counts. The soak's
+#: player publishes with it too (a KEEP_LAST writer discards samples not yet acknowledged).
+QOS_INPUT_KEEP_ALL = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                                history=HistoryPolicy.KEEP_ALL, durability=DurabilityPolicy.VOLATILE)
 
 
 class ConfigParameters:
@@ -128,7 +129,7 @@ def input_qos(kind: str) -> QoSProfile:
     if kind == 'sensor_data':
         return qos_profile_sensor_data
     if kind == 'reliable':
-        return QOS_INPUT_RELIABLE_SUB
+        return QOS_INPUT_KEEP_ALL
     msg = f"input_qos must be 'sensor_data' or 'reliable', got {kind!r}"
     raise ConfigError(msg)
 
