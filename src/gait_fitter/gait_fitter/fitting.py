@@ -230,7 +230,10 @@ class FitterConfig:
     kappa_max_evals: int = 30
     #: RQI of the searches at 1/rqi_downsample resolution (silhouette area-downsampled, camera scaled) with
     #: ``rqi_samples`` (latitude, longitude) surface samples per part; outputs are rendered at full resolution.
-    rqi_downsample: int = 2
+    #: 0 = auto: the factor that makes the person about ``rqi_person_px`` search pixels tall (at least 2),
+    #: fixed at the first whole (not border-cut) silhouette, so the search cost does not grow with resolution.
+    rqi_downsample: int = 0
+    rqi_person_px: int = 80
     rqi_samples: tuple[int, int] = (7, 16)
     #: RQI renders per step() spent on the key-frame searches (silhouette kappa, key instants, factors), which
     #: continue over the following frames; their results apply when they finish. 0 = finish every search
@@ -285,7 +288,7 @@ class FitterConfig:
         ints_ge = {'hold_max_frames': 0, 'min_person_px': 1, 'search_subsample': 1, 'search_max_frames': 1,
                    'arm_max_evals': 3, 'window_frames': 2, 'correction_max_evals': 3, 'key_frame_history': 2, 'height_window': 1,
                    'per_frame_max_evals': 1,
-                   'rqi_downsample': 1, 'search_budget': 0}
+                   'rqi_downsample': 0, 'rqi_person_px': 10, 'search_budget': 0}
         for name, lo in ints_ge.items():
             v = getattr(self, name)
             if not isinstance(v, int) or v < lo:
@@ -531,6 +534,9 @@ def _mask_stats(mask: np.ndarray) -> dict | None:
 
 def _small_stats(st: dict, f: int) -> None:
     """Add the silhouette at 1/f resolution (a pixel is set when at least half of its f x f block is)."""
+    if st.get('s_f') == f:
+        return
+    st['s_f'] = f
     x0, y0, w, h = st['roi']
     if f == 1:
         st['s_crop'], st['s_x0'], st['s_y0'], st['s_area'] = st['crop'], x0, y0, st['area']
@@ -628,6 +634,7 @@ class GaitFitter:
         self._width = c.width_init
         self._height = c.default_height_m
         self._height_scale = 1.0
+        self._rqi_f: int | None = None
         self._window: deque[_Frame] = deque(maxlen=c.window_frames)
         self._held: deque[_Frame] = deque()
         self._kfs: list[_KeyFrame] = []
@@ -791,8 +798,15 @@ class GaitFitter:
             fr.reason, fr.detail = 'no_person', f'mask has {area} px < min_person_px={self.config.min_person_px}'
             return fr
         fr.stats = _mask_stats(mask)
-        _small_stats(fr.stats, self.config.rqi_downsample)
+        if self._rqi_f is None and (self.config.rqi_downsample or not fr.partial):
+            self._rqi_f = self.config.rqi_downsample or max(
+                2, round(fr.stats['roi'][3] / self.config.rqi_person_px))
         return fr
+
+    @property
+    def rqi_factor(self) -> int:
+        """Resolution divisor of the search RQIs (``rqi_downsample``, or the automatic choice)."""
+        return self._rqi_f or self.config.rqi_downsample or 2
 
     def _skip(self, fr: _Frame, reason: str | None = None, detail: str | None = None) -> FitResult:
         return FitResult(fr.index, fr.stamp, False, reason or fr.reason, detail if detail is not None else fr.detail)
@@ -824,12 +838,12 @@ class GaitFitter:
     def _search_renderer(self, width: float | None = None) -> SilhouetteRenderer:
         """Renderer of the RQI searches: reduced resolution and sampling (``rqi_downsample``, ``rqi_samples``)."""
         w = self._width if width is None else float(width)
-        key = ('search', self._height, w, id(self.camera))
+        key = ('search', self._height, w, id(self.camera), self.rqi_factor)
         r = self._renderers.get(key)
         if r is None:
             if len(self._renderers) > 32:
                 self._renderers.clear()
-            f = self.config.rqi_downsample
+            f = self.rqi_factor
             body = self.body if w == self._width else BodyShape.from_height(self._height, width_scale=w)
             cam = self.camera if f == 1 else self.camera.scaled(1.0 / f)
             nt, nph = self.config.rqi_samples
@@ -842,6 +856,7 @@ class GaitFitter:
         r = self._search_renderer(width)
         self.stats['renders'] += 1
         st = fr.stats
+        _small_stats(st, self.rqi_factor)
         m, bx, by = r.render_in_box(pose)
         H, W = r.shape
         # model pixels outside the image do not count (a person cut by the border)
@@ -882,6 +897,7 @@ class GaitFitter:
         self.stats['position_evals'] += 1
         m, bx, by = r.render_in_box(pose)
         st = fr.stats
+        _small_stats(st, self.rqi_factor)
         sc, sx, sy = st['s_crop'], st['s_x0'], st['s_y0']
         yaw = float(pose[3])
         root = np.asarray(pose[:3], float)

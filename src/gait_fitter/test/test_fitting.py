@@ -94,7 +94,7 @@ def _iou(res, masks):
     ('knee_max', 0.1), ('arm_search', 'random'), ('first_key_frame_phase', 0.25), ('search_subsample', 0),
     ('default_height_m', math.nan), ('kappa_blend', 'cubic'), ('footprint_foot_fraction', 1.5),
     ('leg_assignment', 'left'), ('width_min', 2.0), ('phase_search', 0.5), ('position_search_m', -0.1),
-    ('search_budget', -1), ('rqi_downsample', 0), ('rqi_samples', (1, 3)),
+    ('search_budget', -1), ('rqi_downsample', -1), ('rqi_samples', (1, 3)),
 ])
 def test_config_rejects_bad_values_naming_the_field(field, value):
     with pytest.raises(ConfigError, match=field):
@@ -415,7 +415,7 @@ def test_template_alignment_recovers_a_known_slide(slide_m):
     n0 = fitter.stats['renders']
     q, d = fitter._align(fr, pose, 0.6)
     assert fitter.stats['renders'] - n0 == 1
-    px_per_m = CAM.K[0, 0] / 5.0 / fitter.config.rqi_downsample  # search pixels per metre at 5 m
+    px_per_m = CAM.K[0, 0] / 5.0 / fitter.rqi_factor  # search pixels per metre at 5 m
     assert d == pytest.approx(slide_m, abs=1.0 / px_per_m)
     # search resolution and sampling: ~0.85 for an exact match; never below the unslid pose's
     assert q > 0.8
@@ -461,3 +461,26 @@ def test_offline_release_holds_the_sequence_and_searches_once():
     assert between and all(r.timing == TIMING_BETWEEN for r in between)
     assert np.mean(_iou(res, masks)) >= 0.85
     assert fitter.factors[0] == pytest.approx(1.2, abs=0.15)
+
+
+def test_search_resolution_follows_the_person_size():
+    """rqi_downsample=0 (auto): the search divisor makes the person ~rqi_person_px tall, decided at the first
+    whole silhouette (a border-cut one is not used), so a 4x larger image gets a 4x larger divisor."""
+    sizes = {}
+    for scale in (1, 4):
+        cam = CameraModel.default(320 * scale, 240 * scale)
+        walk = synthesize_walk(n_frames=3, fps=25.0, height_m=1.75, depth_y_m=5.0)
+        r = SilhouetteRenderer(walk.body, cam)
+        fitter = GaitFitter(FitterConfig(), cam)
+        whole = r.render(walk.poses[0])
+        cut = np.zeros_like(whole)  # the person moved left until the image border cuts it in half
+        cx = int(np.nonzero(whole.any(axis=0))[0].mean())
+        cut[:, :whole.shape[1] - cx] = whole[:, cx:]
+        assert fitter._admit(FitInput(0, 0, cut, CycleInfo((), (), None))).partial
+        assert fitter._rqi_f is None  # a cut silhouette decides nothing
+        fr = fitter._admit(FitInput(1, 1, r.render(walk.poses[1]), CycleInfo((), (), None)))
+        assert not fr.partial
+        sizes[scale] = (fitter.rqi_factor, fr.stats['roi'][3])
+    (f1, h1), (f4, h4) = sizes[1], sizes[4]
+    assert f1 == max(2, round(h1 / 80))
+    assert f4 == round(h4 / 80) and f4 >= 3 * f1
