@@ -11,7 +11,8 @@ compare the published key frames with the hand-checked double-support labels in 
   so the lowest rows are the planted sole). The error of the detected footprint of that stance is the
   image distance divided by the silhouette height. The reference is derived from the silhouette and
   the labels only, not from anything the detector computes.
-- Time per frame per stage (CPU), from `process`.
+- The fitted model's mean RQI per walk (issue #4: >= 0.70 on the CASIA 001 walks) and the time per frame
+  per stage (CPU), from the same `process` run (offline defaults).
 A plot per sequence (trajectory, detected key frames and peaks, labels) goes to <out>/bench/.
 """
 
@@ -96,6 +97,9 @@ class SeqResult:
     fp_errors: list[float] = field(default_factory=list)
     cpu_ms: dict = field(default_factory=dict)
     lag: int = 0
+    #: Mean RQI (model / silhouette overlap over union) of the fitted frames, and how many were fitted.
+    rqi_mean: float = math.nan
+    fitted: int = 0
 
 
 def reference_contacts(masks: dict[int, np.ndarray], labels: Labels) -> list[tuple[int, np.ndarray, float]]:
@@ -152,6 +156,9 @@ def evaluate(name: str, source: Path, labels: Labels, *, masks=None, background=
         if abs(mid - fp.peak_frame_index) > 4 or not (lo <= fp.peak_frame_index <= hi):
             continue
         res.fp_errors.append(float(np.hypot(fp.image_point.x - point[0], fp.image_point.y - point[1]) / height))
+    rqis = [st.rqi for st in outputs.get(names.TOPIC_STATUS, []) if st.outcome == 0]
+    res.fitted = len(rqis)
+    res.rqi_mean = float(np.mean(rqis)) if rqis else math.nan
     n = max(summary.frames_in, 1)
     t = summary.stage_cpu_s
     res.cpu_ms = {'tracker': 1000 * t.tracker / n, 'keyframes': 1000 * t.keyframes / n,
@@ -240,7 +247,7 @@ def main(argv=None) -> int:
             p2, r2, f2 = res.scores[2]
             fe = np.mean(res.fp_errors) if res.fp_errors else math.nan
             print(f'{name:18s} F1(+-1) {f1:.2f}  F1(+-2) {f2:.2f}  footprint err {100 * fe:.1f} % of height '
-                  f'({len(res.fp_errors)})  found {res.key_frames}  labels {res.labels.frames}')
+                  f'({len(res.fp_errors)})  RQI {res.rqi_mean:.3f} ({res.fitted} fitted)  found {res.key_frames}  labels {res.labels.frames}')
     write_report(results, out / 'keyframes.md')
     return 0
 
@@ -255,8 +262,8 @@ def write_report(results: list[SeqResult], path: Path) -> None:
              'Columns: labels within the confirmation lag of the end of the video cannot be confirmed by an',
              'online detector (the stream ends first); they count as misses. CPU times are per frame.', '',
              '| sequence | frames | labelled (too close to the end) | found in view | P/R/F1 +-1 | P/R/F1 +-2 |'
-             ' footprint error (% of height) | tracker ms | keyframes ms | fitter ms | segmenter ms |',
-             '|---|---|---|---|---|---|---|---|---|---|---|']
+             ' footprint error (% of height) | fitted | mean RQI | tracker ms | keyframes ms | fitter ms | segmenter ms |',
+             '|---|---|---|---|---|---|---|---|---|---|---|---|---|']
     for r in results:
         lo, hi = r.labels.first, r.labels.last
         found = [k for k in r.key_frames if lo <= k <= hi]
@@ -267,8 +274,13 @@ def write_report(results: list[SeqResult], path: Path) -> None:
         seg = f'{r.cpu_ms["segmenter"]:.1f}' if 'segmenter' in r.cpu_ms else '-'
         late = sum(1 for t in r.labels.frames if t > r.frames - 1 - r.lag)
         lines.append(f'| {r.name} | {r.frames} ({r.width}x{r.height}) | {len(r.labels.frames)} ({late}) | {len(found)} | {s1} | '
-                     f'{s2} | {fe} | {r.cpu_ms["tracker"]:.1f} | {r.cpu_ms["keyframes"]:.1f} | '
+                     f'{s2} | {fe} | {r.fitted} | {r.rqi_mean:.3f} | {r.cpu_ms["tracker"]:.1f} | {r.cpu_ms["keyframes"]:.1f} | '
                      f'{r.cpu_ms["fitter"]:.1f} | {seg} |')
+    casia = [r.rqi_mean for r in results if r.name.startswith('casia') and math.isfinite(r.rqi_mean)]
+    if casia:
+        lines += ['', f'Mean RQI of the fitted model over the {len(casia)} CASIA-B walks: **{np.mean(casia):.3f}** '
+                  '(issue #4 target >= 0.70), from the same `process` runs (offline defaults). Frames where the '
+                  'person is only partly in view are fitted and counted too; frames without a person are not.']
     lines += ['', 'Plots: ' + ', '.join(f'[{r.name}](bench/keyframes_{r.name}.png)' for r in results), '']
     path.write_text('\n'.join(lines))
 

@@ -135,6 +135,11 @@ class TrackerConfig:
         Top fraction of the person's bounding box that holds the head/shoulder tracks.
     mode : str
         ``'merge'`` (robust median over the head tracks) or ``'single'`` (one longest-lived track).
+    max_height_px : int
+        Working resolution: a taller image (and its mask) is area-downscaled to this height before
+        tracking, and the outputs are scaled back to image pixels, so the cost stops growing with the
+        resolution (0 = always the full resolution). The pixel parameters above apply at the working
+        resolution.
     """
 
     gradient_sigma_px: float = 1.0
@@ -145,7 +150,7 @@ class TrackerConfig:
     max_corners_per_tile: int = 150
     min_distance_px: float = 5.0
     mask_dilate_px: int = 5
-    max_background_corners: int = 300
+    max_background_corners: int = 100
     background_min_distance_px: float = 12.0
     redetect_fraction: float = 0.7
     redetect_min_tracks: int = 20
@@ -161,6 +166,7 @@ class TrackerConfig:
     still_px: float = 0.1
     head_fraction: float = 0.25
     mode: str = MODE_MERGE
+    max_height_px: int = 360
 
     def __post_init__(self) -> None:
         _check_float('gradient_sigma_px', self.gradient_sigma_px, 0.3, 10.0)
@@ -196,6 +202,9 @@ class TrackerConfig:
         _check_int('min_background_points', self.min_background_points, 4, 100000)
         _check_float('still_px', self.still_px, 0.0)
         _check_float('head_fraction', self.head_fraction, 0.0, 1.0, strict_lo=True)
+        _check_int('max_height_px', self.max_height_px, 0, 100000)
+        if self.max_height_px and self.max_height_px < 64:
+            raise ConfigError(f'max_height_px must be 0 or >= 64, got {self.max_height_px}')
         if self.mode not in (MODE_MERGE, MODE_SINGLE):
             raise ConfigError(f'mode must be {MODE_MERGE!r} or {MODE_SINGLE!r}, got {self.mode!r}')
 
@@ -449,7 +458,30 @@ class FeatureTracker:
     # -- public -------------------------------------------------------------------------------------
 
     def step(self, gray: np.ndarray, mask: np.ndarray | None = None) -> TrackerOutput:
-        """Track one frame.
+        """Track one frame (at the working resolution, ``max_height_px``; outputs in image pixels)."""
+        gray = np.asarray(gray)
+        cap = self.config.max_height_px
+        if not cap or gray.ndim != 2 or gray.shape[0] <= cap:
+            return self._step(gray, mask)
+        s = cap / gray.shape[0]
+        size = (max(8, round(gray.shape[1] * s)), cap)
+        small = cv2.resize(gray, size, interpolation=cv2.INTER_AREA)
+        small_mask = None
+        if mask is not None:
+            mask = np.asarray(mask)
+            if mask.shape != gray.shape:
+                raise ValueError(f'mask must have shape {gray.shape} like the image, got {mask.shape}')
+            small_mask = cv2.resize(mask.astype(np.uint8), size, interpolation=cv2.INTER_NEAREST).astype(bool)
+        out = self._step(small, small_mask)
+        sx, sy = gray.shape[1] / size[0], gray.shape[0] / size[1]
+        S = np.diag([sx, sy, 1.0])  # working -> image pixels
+        out.points = (out.points * np.array([sx, sy], np.float32)).astype(np.float32)
+        out.trajectory_xy = out.trajectory_xy * np.array([sx, sy])
+        out.homography = S @ out.homography @ np.linalg.inv(S)
+        return out
+
+    def _step(self, gray: np.ndarray, mask: np.ndarray | None = None) -> TrackerOutput:
+        """Track one frame at its own resolution.
 
         Parameters
         ----------

@@ -51,7 +51,8 @@ def traj_error(outs: list[TrackerOutput], truth: dict) -> np.ndarray:
     ('klt_window_px', 4), ('klt_window_px', 1), ('klt_levels', 9), ('klt_iterations', 0),
     ('fb_max_px', 0.0), ('static_frames', 0), ('static_px', -0.1), ('stabilize', 'yes'),
     ('ransac_px', 0.0), ('min_background_points', 3), ('still_px', math.inf), ('head_fraction', 0.0),
-    ('head_fraction', 1.5), ('mode', 'median'), ('max_corners_per_tile', 2.5),
+    ('head_fraction', 1.5), ('mode', 'median'), ('max_corners_per_tile', 2.5), ('max_height_px', 32),
+    ('max_height_px', -1),
 ])
 def test_config_rejects_bad_values(field, value):
     with pytest.raises(ConfigError, match=field):
@@ -366,3 +367,32 @@ def test_davis_lucia_runs_and_gives_a_periodic_trajectory():
     ys = np.asarray(ys)
     detr = ys - np.convolve(ys, np.ones(15) / 15, mode='same')
     assert np.ptp(detr[10:-10]) > 4  # a visible bob
+
+
+@pytest.mark.parametrize('pan', [(0.0, 0.0), (1.2, 0.3)])
+def test_working_resolution_gives_image_pixel_outputs(pan):
+    """A 3x upscaled video tracked at the original height (max_height_px): points, trajectory and
+    homography come back in the large image's pixels and match 3x the native run's (the cost stays that of
+    the small image)."""
+    frames, masks, truth = render(Walker(n_frames=40, pan=pan, vx=1.0))
+    native = FeatureTracker(TrackerConfig(max_height_px=0))
+    big = FeatureTracker(TrackerConfig(max_height_px=frames[0].shape[0]))
+    S = np.diag([3.0, 3.0, 1.0])
+    for g, m in zip(frames, masks, strict=True):
+        G = cv2.resize(g, None, fx=3, fy=3, interpolation=cv2.INTER_NEAREST)  # area-downscales back exactly
+        M = cv2.resize(m.astype(np.uint8), None, fx=3, fy=3, interpolation=cv2.INTER_NEAREST).astype(bool)
+        a, b = native.step(g, m), big.step(G, M)
+        assert np.array_equal(a.ids, b.ids)
+        assert np.allclose(b.points, 3 * a.points, atol=0.3)
+        assert np.allclose(b.trajectory_xy, 3 * a.trajectory_xy, atol=0.3, equal_nan=True)
+        assert np.allclose(b.homography, S @ a.homography @ np.linalg.inv(S), atol=1e-3)
+    # an image no taller than max_height_px is tracked as it is
+    a = FeatureTracker(TrackerConfig()).step(frames[0], masks[0])
+    b = FeatureTracker(TrackerConfig(max_height_px=0)).step(frames[0], masks[0])
+    assert np.array_equal(a.points, b.points)
+
+
+def test_working_resolution_checks_the_mask_size():
+    g = np.zeros((720, 960), np.uint8)
+    with pytest.raises(ValueError, match='mask must have shape'):
+        FeatureTracker(TrackerConfig(max_height_px=240)).step(g, np.zeros((240, 320), bool))
