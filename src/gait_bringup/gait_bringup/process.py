@@ -43,9 +43,10 @@ class Progress:
 
 
 #: Fitter parameters of the offline path unless the parameters file sets them: the whole sequence is used
-#: (frames held to the end, up to 300, and the factors searched once over all of it) and every search
-#: finishes in the step that starts it (no frame-time budget offline).
-OFFLINE_FITTER_DEFAULTS = {'release': 'end', 'search_budget': 0, 'hold_max_frames': 300, 'window_frames': 300}
+#: (frames held to the end, up to 300, and the factors searched once over all of it), every search finishes in
+#: the step that starts it (no frame-time budget offline), and the key instants are refined by RQI.
+OFFLINE_FITTER_DEFAULTS = {'release': 'end', 'search_budget': 0, 'hold_max_frames': 300, 'window_frames': 300,
+                           'key_frame_time_range_s': 0.06}
 
 
 def count_frames(path, topic: str) -> int:

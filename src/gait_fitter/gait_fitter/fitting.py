@@ -220,7 +220,9 @@ class FitterConfig:
     per_frame_max_evals: int = 400
     per_frame_step_rad: float = 0.12
     #: Refine each key frame's time by RQI within +- this (s); 0 disables (the paper uses the frame's stamp).
-    key_frame_time_range_s: float = 0.06
+    #: Off online (the per-frame phase correction follows the timing for a fraction of the renders); the
+    #: offline defaults of ``process`` turn it on (0.06).
+    key_frame_time_range_s: float = 0.0
     #: Frames within this fraction of the half period around a key frame are used for its time refinement.
     key_frame_time_window: float = 0.4
     #: Silhouette fit of kappa at a key frame: search range.
