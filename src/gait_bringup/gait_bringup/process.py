@@ -12,6 +12,7 @@ from gait_bringup.pipeline import Pipeline, load_params
 from gait_bringup.summary import RunSummary
 from gait_common import names
 from gait_common.errors import ConfigError
+from gait_fitter.fitting import OFFLINE_OVERRIDES
 
 
 class Progress:
@@ -43,10 +44,9 @@ class Progress:
 
 
 #: Fitter parameters of the offline path unless the parameters file sets them: the whole sequence is used
-#: (frames held to the end, up to 300, and the factors searched once over all of it), every search finishes in
-#: the step that starts it (no frame-time budget offline), and the key instants are refined by RQI.
-OFFLINE_FITTER_DEFAULTS = {'release': 'end', 'search_budget': 0, 'hold_max_frames': 300, 'window_frames': 300,
-                           'key_frame_time_range_s': 0.06}
+#: (``gait_fitter.fitting.OFFLINE_OVERRIDES``: frames held to the end, factors searched once over all of it,
+#: no per-step search budget, key instants refined).
+OFFLINE_FITTER_DEFAULTS = OFFLINE_OVERRIDES
 
 
 def count_frames(path, topic: str) -> int:

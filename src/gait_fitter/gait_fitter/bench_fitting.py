@@ -18,7 +18,10 @@ exact and the ground truth is the pose that drew it):
 Every sequence is fitted three times from the same inputs (the same masks, key frames at the nearest whole
 frame, footprints at mid-stance, both confirmed ``--lag`` frames late as an online detector would):
 
-* ``keyframe``: ``FitterConfig()`` (mode 'keyframe', the defaults, as the node runs it);
+* ``keyframe``: ``FitterConfig()`` (mode 'keyframe', the defaults, as the live node runs it: each frame
+  released at once, searches within a per-step budget);
+* ``offline``: ``FitterConfig(**OFFLINE_OVERRIDES)``, as ``process`` runs it (the whole sequence: frames held
+  to the end, factors searched once over all of it, key instants refined);
 * ``per_frame``: ``FitterConfig(mode='per_frame')`` (RQI maximised at every frame, no key frames);
 * ``prior``: the untuned normative prior timed by the same key frames: kappa from the closed chain of the
   footprints (the paper's geometry; until a key frame's leading footprint is confirmed, the fitter's own
@@ -75,7 +78,8 @@ TARGETS = {'hip': 5.0, 'knee': 5.0, 'shoulder': 8.0, 'elbow': 8.0, 'iou': 0.75, 
 #: The untuned prior: no RQI search of any factor, no extension searches (kappa from the footprints).
 PRIOR = dict(key_frame_time_range_s=0.0, phase_search=0.0, position_search_m=0.0, tune_width=False, tune_factors=False)
 #: The three rows, in report order: (name, FitterConfig overrides).
-ROWS = (('keyframe', {}), ('per_frame', dict(mode='per_frame')), ('prior', PRIOR))
+ROWS = (('keyframe', {}), ('offline', _fitting.OFFLINE_OVERRIDES), ('per_frame', dict(mode='per_frame')),
+        ('prior', PRIOR))
 FPS = 25.0
 
 
@@ -385,12 +389,13 @@ def reading(summary: dict) -> list[str]:
 def verdicts(summary: dict, casia: dict | None = None) -> list[tuple[str, str, str]]:
     """(target, measured, verdict) lines for the keyframe row (pooled over each group of rendered sequences)."""
     out = []
-    for group in ('deepmimic', 'synthetic', 'all'):
+    for group, row in [(g, r) for g in ('deepmimic', 'synthetic', 'all') for r in ('keyframe', 'offline')]:
         g = summary.get(group)
-        if not g or 'keyframe' not in g:
+        if not g or row not in g:
             continue
-        k = g['keyframe']
+        k = g[row]
         label = {'deepmimic': 'DeepMimic-rendered', 'synthetic': 'synthetic', 'all': 'all rendered'}[group]
+        label = f'{row} row, {label}'
         for j in ('hip', 'knee', 'shoulder', 'elbow'):
             v = k['rmse'][j]
             out.append((f'{j} RMSE <= {TARGETS[j]:g} deg ({label})', f'{v:.1f} deg',
@@ -401,10 +406,10 @@ def verdicts(summary: dict, casia: dict | None = None) -> list[tuple[str, str, s
             p = g['per_frame']
             ratio = p['cpu_ms'] / k['cpu_ms']
             worse = [j for j in ('hip', 'knee', 'shoulder', 'elbow') if k['rmse'][j] > p['rmse'][j]]
-            out.append((f'keyframe CPU <= per_frame / {TARGETS["cpu_ratio"]:g} ({label}, this run)',
-                        f'per_frame / keyframe = {ratio:.2f}',
+            out.append((f'CPU <= per_frame / {TARGETS["cpu_ratio"]:g} ({label}, this run)',
+                        f'per_frame / {row} = {ratio:.2f}',
                         'holds' if ratio >= TARGETS['cpu_ratio'] else f'misses ({ratio:.2f}x < {TARGETS["cpu_ratio"]:g}x)'))
-            out.append((f'keyframe RMSE <= per_frame RMSE, every joint ({label})',
+            out.append((f'RMSE <= per_frame RMSE, every joint ({label})',
                         ', '.join(f'{j} {k["rmse"][j]:.1f}/{p["rmse"][j]:.1f}' for j in ('hip', 'knee', 'shoulder',
                                                                                           'elbow')),
                         'holds' if not worse else f'misses ({", ".join(worse)} worse)'))
@@ -417,9 +422,13 @@ def verdicts(summary: dict, casia: dict | None = None) -> list[tuple[str, str, s
                         'holds' if len(better) == 2 else
                         (f'partly ({", ".join(better)} better)' if better else 'misses (not better)')))
     if casia and casia.get('walks'):
-        v = float(np.mean([w['rows']['keyframe']['iou'] for w in casia['walks']]))
-        out.append((f'mean IoU >= {TARGETS["casia_iou"]:.2f} on the CASIA 001 walks', f'{v:.3f}',
-                    'holds' if v >= TARGETS['casia_iou'] else f'misses by {TARGETS["casia_iou"] - v:.3f}'))
+        for row in ('keyframe', 'offline'):
+            if row not in casia['walks'][0]['rows']:
+                continue
+            v = float(np.mean([w['rows'][row]['iou'] for w in casia['walks']]))
+            out.append((f'mean IoU >= {TARGETS["casia_iou"]:.2f} on the CASIA 001 walks ({row} row; stand-in key '
+                        'frames, no footprints: the pipeline\'s own figure is in docs/keyframes.md)', f'{v:.3f}',
+                        'holds' if v >= TARGETS['casia_iou'] else f'misses by {TARGETS["casia_iou"] - v:.3f}'))
     return out
 
 
@@ -673,7 +682,9 @@ def write_markdown(report: dict, path: Path, *, machine: dict, command: str, arg
     if skipped:
         L.append('')
     L += ['## How it is measured', '',
-          '- Rows (same inputs for all three): **keyframe** = `FitterConfig()` (the defaults, mode `keyframe`); '
+          '- Rows (same inputs for all four): **keyframe** = `FitterConfig()` (the defaults, mode `keyframe`, as the '
+          'live node runs it); **offline** = `FitterConfig(**OFFLINE_OVERRIDES)`, as `process` runs it (whole '
+          'sequence: frames held to the end, factors searched once, key instants refined); '
           '**per_frame** = `FitterConfig(mode=\'per_frame\')`; **prior** = the untuned normative prior timed by the '
           'same key frames: `tune_factors=False, tune_width=False, key_frame_time_range_s=0, phase_search=0, '
           'position_search_m=0` (kappa still from the footprints\' closed chain -- until a key frame\'s leading footprint '
@@ -689,7 +700,7 @@ def write_markdown(report: dict, path: Path, *, machine: dict, command: str, arg
           'sequence means). CPU: `time.process_time()` around every `step()` and the final `flush()`, per input '
           'frame. Ratio: row CPU / keyframe CPU, this run.',
           '- Oracle prior (no fitter): the normative curves at the ground-truth phase with kappa = factors = 1.', '']
-    L += ['## Targets (keyframe row)', '', '| target | measured | verdict |', '|---|---|---|']
+    L += ['## Targets (keyframe and offline rows)', '', '| target | measured | verdict |', '|---|---|---|']
     for t, m, v in verdicts(report['summary'], casia):
         L.append(f'| {t} | {m} | {v} |')
     L += ['', '## Summary (pooled over the sequences of each group)', '',

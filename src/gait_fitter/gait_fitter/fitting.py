@@ -117,6 +117,10 @@ TIMING_PER_FRAME = 'per_frame'
 ARM_SEARCHES = ('nelder_mead', 'coordinate', 'grid')
 CORRECTIONS = ('template', 'search', 'none')
 RELEASES = ('immediate', 'next_key_frame', 'end')
+#: Overrides of the offline (whole-sequence) use, e.g. ``gait_bringup process``: every frame held to the end
+#: (at most 300), the factors searched once over all of it, no per-step search budget, key instants refined.
+OFFLINE_OVERRIDES = {'release': 'end', 'search_budget': 0, 'hold_max_frames': 300, 'window_frames': 300,
+                     'key_frame_time_range_s': 0.06}
 KAPPA_BLENDS = ('piecewise', 'linear')
 KAPPA_SOURCES = ('footprints', 'silhouette')
 

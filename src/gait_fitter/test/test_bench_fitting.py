@@ -71,8 +71,8 @@ def test_report_structure_and_perfect_knowledge_accuracy(tiny):
 def test_verdicts_and_markdown(tiny, tmp_path):
     seqs, report = tiny
     v = {t: verdict for t, _, verdict in bf.verdicts(report['summary'])}
-    assert v['hip RMSE <= 5 deg (synthetic)'] == 'holds'
-    assert any(t.startswith('keyframe CPU <= per_frame / 5') for t in v)
+    assert v['hip RMSE <= 5 deg (keyframe row, synthetic)'] == 'holds'
+    assert any(t.startswith('CPU <= per_frame / 5 (keyframe row') for t in v)
     entry = report['sequences'][0]
     frames = bf.overlay_frames(entry, 3)
     assert len(frames) == 3
@@ -84,7 +84,7 @@ def test_verdicts_and_markdown(tiny, tmp_path):
                            overlays=[('tiny', 'bench/fitting_tiny.png')], casia={'skipped': 'no data'},
                            skipped=['DeepMimic sequences: test'], wall_s=1.0)
     assert (tmp_path / 'fitting.md').read_text() == md
-    for needle in ('## Targets (keyframe row)', '| syn_nominal | keyframe |', '| syn_nominal | oracle prior |',
+    for needle in ('## Targets (keyframe and offline rows)', '| syn_nominal | keyframe |', '| syn_nominal | oracle prior |',
                    '| synthetic | per_frame |', 'Skipped: no data', '**Skipped**: DeepMimic sequences: test',
                    '![tiny](bench/fitting_tiny.png)'):
         assert needle in md, needle
