@@ -281,41 +281,16 @@ def write_walk_bag(path, n_frames: int, *, band_m: float = 2.5) -> list[int]:
     pose with heading pi and left and right exchanged. Writes the inputs and the ground truth as
     ``write_bag`` does; returns the frames at which the walker turns.
     """
-    import dataclasses
-
     from gait_bringup.make_bag import BagSpec, write_walk
     from gait_common.camera import CameraModel
-    from gait_fitter.synthesis import synthesize_walk
+    from gait_fitter.synthesis import fold_walk, synthesize_walk
 
     spec = BagSpec()
     kw = dict(fps=spec.fps, height_m=spec.height_m, cadence_steps_per_min=spec.cadence_steps_per_min,
               kappa=spec.kappa, knee_scale=spec.knee_scale, shoulder_scale=spec.shoulder_scale,
               elbow_scale=spec.elbow_scale, direction=spec.direction, depth_y_m=spec.depth_y_m)
     start_x = synthesize_walk(n_frames=spec.n_frames, **kw).poses[0, 0]
-    walk = synthesize_walk(n_frames=n_frames, start_x_m=start_x, **kw)
-    prints = walk.footprints
-    seg = np.floor(walk.phases * 2 + 1e-9).astype(int)
-    j0 = int(seg[0])
-    maps: dict[int, tuple[float, float]] = {}
-    sgn, off = 1.0, 0.0
-    turns = []
-    for k in range(len(prints)):
-        if 1 <= k < len(prints) - 1 and abs(sgn * prints[k + 1].xy[0] + off) > band_m:
-            mid = sgn * 0.5 * (prints[k].xy[0] + prints[k - 1].xy[0]) + off
-            sgn, off = -sgn, 2 * mid - off
-            turns.append(int(prints[k].first_frame))
-        maps[j0 + k] = (sgn, off)
-    poses = walk.poses.copy()
-    for i in range(n_frames):
-        sg, of = maps[int(seg[i])]
-        poses[i, 0] = sg * walk.poses[i, 0] + of
-        if sg < 0:
-            poses[i, 3] = math.pi if spec.direction == 1 else 0.0
-            poses[i, 4:] = walk.poses[i, 4:][SWAP8]
-    folded_prints = tuple(
-        dataclasses.replace(fp, xy=np.array([maps[j0 + k][0] * fp.xy[0] + maps[j0 + k][1], fp.xy[1]]))
-        for k, fp in enumerate(prints))
-    folded = dataclasses.replace(walk, poses=poses, footprints=folded_prints)
+    folded, turns = fold_walk(synthesize_walk(n_frames=n_frames, start_x_m=start_x, **kw), band_m)
     cam = CameraModel.default(spec.width, spec.height, height_m=spec.camera_height_m)
     write_walk(path, folded, cam, fps=spec.fps, seed=spec.seed, overwrite=True)
     return turns

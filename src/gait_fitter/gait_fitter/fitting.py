@@ -214,6 +214,10 @@ class FitterConfig:
     phase_step: float = 0.02
     #: RQI evaluations of the 'search' correction (Nelder-Mead over phase and position).
     correction_max_evals: int = 8
+    #: A walker turning back: two steps (footprint to footprint) each longer than this against the direction of
+    #: the step before them end the pass; the fitter releases what it holds from before the turn, forgets the key
+    #: frames and footprints (the body and the factors stay) and starts a new pass at the turn (0 = never).
+    turn_min_step_m: float = 0.15
     #: Frames kept for refinement and key-frame measurement (bounded memory).
     window_frames: int = 150
     #: Key frames remembered (older ones are dropped).
@@ -310,6 +314,8 @@ class FitterConfig:
             bad('key_frame_time_window', 'must be in (0, 1]')
         if not 0 <= self.height_span < 0.5:
             bad('height_span', 'must be in [0, 0.5)')
+        if self.turn_min_step_m < 0:
+            bad('turn_min_step_m', 'must be >= 0')
         if self.position_search_m < 0:
             bad('position_search_m', 'must be >= 0')
         if not 0 <= self.phase_search <= 0.25:
@@ -645,6 +651,11 @@ class GaitFitter:
         self._held: deque[_Frame] = deque()
         self._kfs: list[_KeyFrame] = []
         self._fps: dict[int, FootprintInfo] = {}
+        #: Stamp of the first footprint of the current pass (after the last turn); older events are ignored.
+        self._pass_start: int | None = None
+        self._turn_at: int | None = None
+        #: Turns seen (passes - 1).
+        self.turns = 0
         self._half_period = c.default_half_period_s
         self._cycle_half_period: float | None = None
         self._knee, self._shoulder, self._elbow = c.knee_init, c.shoulder_init, c.elbow_init
@@ -685,6 +696,8 @@ class GaitFitter:
             out.append(self._fit_per_frame(fr) if fr.valid else self._skip(fr))
             return out
         self._update_cycle(inp.cycle)
+        if self._turn_at is not None:
+            out += self._start_pass()
         if fr.valid:
             self._window.append(fr)
             self._version += 1
@@ -951,16 +964,18 @@ class GaitFitter:
     def _update_cycle(self, cycle: CycleInfo) -> None:
         if cycle.half_period_s is not None and math.isfinite(cycle.half_period_s) and cycle.half_period_s > 0:
             self._cycle_half_period = float(cycle.half_period_s)
+        start = self._pass_start
         for fp in cycle.footprints:
-            if fp.peak_frame_index not in self._fps:
+            if fp.peak_frame_index not in self._fps and (start is None or fp.stamp_ns >= start):
                 self._fps[fp.peak_frame_index] = fp
                 self._kf_dirty = True
+                self._turn_at = self._turn_at or self._detect_turn()
         if len(self._fps) > 2 * self.config.key_frame_history:
             for k in sorted(self._fps)[:len(self._fps) - 2 * self.config.key_frame_history]:
                 del self._fps[k]
         last = self._kfs[-1].stamp if self._kfs else None
         for kf in sorted(cycle.key_frames, key=lambda k: k.stamp_ns):
-            if last is not None and kf.stamp_ns <= last:
+            if (last is not None and kf.stamp_ns <= last) or (start is not None and kf.stamp_ns <= start):
                 continue
             if self._kfs:
                 prev = self._kfs[-1]
@@ -979,6 +994,52 @@ class GaitFitter:
             self._new_kf = True
         if len(self._kfs) > self.config.key_frame_history:
             del self._kfs[:len(self._kfs) - self.config.key_frame_history]
+
+    def _detect_turn(self) -> int | None:
+        """Stamp of a turn, or None: the last two steps (footprint to footprint on the floor, each longer than
+        ``turn_min_step_m``; shorter ones, e.g. the feet side by side while turning, are skipped) both go
+        against the one before them. The turn is put midway between the last footprint of the way there and
+        the next one (the double support at which the walker turned)."""
+        m = self.config.turn_min_step_m
+        if m <= 0:
+            return None
+        pts = [(fp.stamp_ns, self._fp_floor(fp)) for _, fp in sorted(self._fps.items())][-8:]
+        pts = [(t, xy) for t, xy in pts if xy is not None]
+        steps = [(i, pts[i + 1][1][0] - pts[i][1][0]) for i in range(len(pts) - 1)]
+        steps = [(i, d) for i, d in steps if abs(d) > m]
+        if len(steps) < 3:
+            return None
+        (i0, d0), (_, d1), (_, d2) = steps[-3:]
+        if d1 * d0 < 0 and d2 * d0 < 0 and i0 + 2 < len(pts):
+            return int((pts[i0 + 1][0] + pts[i0 + 2][0]) // 2)
+        return None
+
+    def _start_pass(self) -> list[FitResult]:
+        """After a turn: release the held frames before it with what this pass knows (as at the end of a stream),
+        then forget the pass's key frames, footprints, frames and leg assignment; keep the body and the factors.
+        Held frames after the turn wait for the new pass (offline all of them; online the frames since the turn
+        were released already, fitted with the old pass)."""
+        start, self._turn_at = self._turn_at, None
+        later = [f for f in self._held if f.stamp >= start]  # held frames of the new pass wait for it
+        self._held = deque(f for f in self._held if f.stamp < start)
+        out = self.flush()
+        self._held.extend(later)
+        self._drop_kf_jobs()
+        self._pass_start = start
+        self.turns += 1
+        self._kfs = []
+        self._fps = {k: fp for k, fp in self._fps.items() if fp.stamp_ns >= start}
+        kept = [f for f in self._window if f.stamp >= start]
+        self._window.clear()
+        self._window.extend(kept)
+        self._assigned = False
+        self._phase0 = self.config.first_key_frame_phase
+        self._corr, self._corr_key, self._phase_corr = np.zeros(2), -2, 0.0
+        self._memos.clear()
+        self._version += 1
+        self._kf_dirty = True
+        self._new_kf = False
+        return out
 
     def _current_half_period(self) -> float:
         """Half period: the key-frame stage's, else from our key frames, else from the silhouettes, else default."""

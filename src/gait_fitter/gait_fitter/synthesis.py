@@ -253,6 +253,43 @@ def synthesize_walk(*, n_frames: int, fps: float = 25.0, height_m: float = 1.75,
                          direction=direction)
 
 
+def fold_walk(walk: SyntheticWalk, band_m: float) -> tuple[SyntheticWalk, list[int]]:
+    """The same walk folded into ``|x| <= band_m``: the walker turns on the spot and walks back.
+
+    At the key frame (double support) before the next footprint would land beyond ``band_m`` from x = 0,
+    the rest of the walk is mirrored about the midpoint of the two planted feet, so the walker turns with
+    both feet where they are. A mirrored pose has the opposite heading and left and right exchanged.
+    Returns the folded walk (poses and footprints; phases, times and key frames unchanged) and the frames
+    at which the walker turns.
+    """
+    import dataclasses
+
+    prints = walk.footprints
+    seg = np.floor(walk.phases * 2 + 1e-9).astype(int)
+    j0 = int(seg[0])
+    maps: dict[int, tuple[float, float]] = {}
+    sgn, off = 1.0, 0.0
+    turns = []
+    for k in range(len(prints)):
+        if 1 <= k < len(prints) - 1 and abs(sgn * prints[k + 1].xy[0] + off) > band_m:
+            mid = sgn * 0.5 * (prints[k].xy[0] + prints[k - 1].xy[0]) + off
+            sgn, off = -sgn, 2 * mid - off
+            turns.append(int(prints[k].first_frame))
+        maps[j0 + k] = (sgn, off)
+    poses = walk.poses.copy()
+    swap = [1, 0, 3, 2, 5, 4, 7, 6]
+    for i in range(walk.n_frames):
+        sg, of = maps[int(seg[i])]
+        poses[i, 0] = sg * walk.poses[i, 0] + of
+        if sg < 0:
+            poses[i, 3] = math.pi if walk.direction == 1 else 0.0
+            poses[i, 4:] = walk.poses[i, 4:][swap]
+    folded_prints = tuple(
+        dataclasses.replace(fp, xy=np.array([maps[j0 + k][0] * fp.xy[0] + maps[j0 + k][1], fp.xy[1]]))
+        for k, fp in enumerate(prints))
+    return dataclasses.replace(walk, poses=poses, footprints=folded_prints), turns
+
+
 # ------------------------------------------------------------------------------------------------------
 # Rendering
 

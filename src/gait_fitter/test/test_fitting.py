@@ -484,3 +484,36 @@ def test_search_resolution_follows_the_person_size():
     (f1, h1), (f4, h4) = sizes[1], sizes[4]
     assert f1 == max(2, round(h1 / 80))
     assert f4 == round(h4 / 80) and f4 >= 3 * f1
+
+
+def _folded_walk(n_frames=140, band_m=1.8):
+    from gait_fitter.synthesis import fold_walk
+
+    walk, turns = fold_walk(synthesize_walk(n_frames=n_frames, fps=25.0, height_m=1.75, depth_y_m=5.0,
+                                            start_x_m=-0.6), band_m)
+    r = SilhouetteRenderer(walk.body, CAM)
+    return walk, [r.render(p) for p in walk.poses], turns
+
+
+def _pass_ious(res, masks, turns):
+    ious = dict(zip([r.frame_index for r in res if r.fitted], _iou(res, masks), strict=True))
+    edges = [0, *turns, len(masks)]
+    return [float(np.mean([ious[i] for i in range(a, b) if i in ious])) for a, b in zip(edges[:-1], edges[1:], strict=True)]
+
+
+def test_a_turn_starts_a_new_pass_offline():
+    """The walker turns on the spot and walks back: the fitter sees the footprints reverse, ends the pass,
+    and fits the way back as well as the way there (turn_min_step_m=0, the negative control, does not)."""
+    walk, masks, turns = _folded_walk()
+    assert len(turns) == 2
+    out = {}
+    for m in (0.15, 0.0):
+        fitter = GaitFitter(_config(walk, release='end', search_budget=0, hold_max_frames=300, window_frames=300,
+                                    hold_for_first_search=False, turn_min_step_m=m), CAM)
+        res = _run(fitter, _inputs(walk, masks))
+        assert [r.frame_index for r in res] == list(range(walk.n_frames))
+        out[m] = (fitter.turns, _pass_ious(res, masks, turns))
+    (n_turns, ious), (n0, ious0) = out[0.15], out[0.0]
+    assert n_turns == 2 and n0 == 0
+    assert min(ious) > 0.8, ious
+    assert ious0[1] < 0.6, ious0
