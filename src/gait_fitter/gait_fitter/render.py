@@ -28,34 +28,61 @@ _INSET_PX = 0.5
 MIN_DEPTH_M = 1e-3
 
 
-def _inset(hulls: list[np.ndarray], d: float) -> list[np.ndarray | None]:
-    """Move every edge of each convex polygon inward by ``d`` (vectorised over all polygons).
+def _inset_packed(V: np.ndarray, sizes: np.ndarray, d: float) -> tuple[np.ndarray, np.ndarray]:
+    """Move every edge of each convex polygon inward by ``d``; polygons packed as vertices ``V`` (sum(sizes), 2).
 
-    A polygon thinner than ``2 d`` collapses; it is returned as None (no pixel centre inside it).
+    Returns the moved vertices and a per-polygon flag: a polygon thinner than ``2 d`` collapses (no pixel
+    centre inside it) and is flagged False.
     """
-    sizes = np.array([len(h) for h in hulls])
-    V = np.concatenate(hulls)
     first = np.cumsum(sizes) - sizes
     start = np.repeat(first, sizes)
     n = np.repeat(sizes, sizes)
     local = np.arange(len(V)) - start
     nxt = start + (local + 1) % n
     prv = start + (local - 1) % n
-    cross = V[:, 0] * V[nxt, 1] - V[:, 1] * V[nxt, 0]
+    x, y = V[:, 0], V[:, 1]
+    cross = x * y[nxt] - y * x[nxt]
     area2 = np.add.reduceat(cross, first)
     sign = np.repeat(np.where(area2 >= 0, 1.0, -1.0), sizes)
-    e_in = V - V[prv]
     e_out = V[nxt] - V
-    e_in /= np.maximum(np.linalg.norm(e_in, axis=1), 1e-9)[:, None]
-    e_out /= np.maximum(np.linalg.norm(e_out, axis=1), 1e-9)[:, None]
-    n_in = np.stack([-e_in[:, 1], e_in[:, 0]], axis=1) * sign[:, None]
-    n_out = np.stack([-e_out[:, 1], e_out[:, 0]], axis=1) * sign[:, None]
-    denom = np.maximum(1.0 + np.einsum('ij,ij->i', n_in, n_out), 0.2)
-    W = V + d * (n_in + n_out) / denom[:, None]
+    e_out /= np.maximum(np.hypot(e_out[:, 0], e_out[:, 1]), 1e-9)[:, None]
+    e_in = e_out[prv]
+    # inward normals of the incoming and outgoing edges, and the offset of their intersection
+    nx_in, ny_in = -e_in[:, 1] * sign, e_in[:, 0] * sign
+    nx_out, ny_out = -e_out[:, 1] * sign, e_out[:, 0] * sign
+    k = d / np.maximum(1.0 + nx_in * nx_out + ny_in * ny_out, 0.2)
+    W = np.empty_like(V)
+    W[:, 0] = x + k * (nx_in + nx_out)
+    W[:, 1] = y + k * (ny_in + ny_out)
     cross_w = W[:, 0] * W[nxt, 1] - W[:, 1] * W[nxt, 0]
     area2_w = np.add.reduceat(cross_w, first)
     ok = (sizes >= 3) & (area2 * area2_w > 0) & (np.abs(area2_w) < np.abs(area2))
-    return [w if good else None for w, good in zip(np.split(W, np.cumsum(sizes)[:-1]), ok, strict=True)]
+    return W, ok
+
+
+def _inset(hulls: list[np.ndarray], d: float) -> list[np.ndarray | None]:
+    """Move every edge of each convex polygon inward by ``d`` (vectorised over all polygons).
+
+    A polygon thinner than ``2 d`` collapses; it is returned as None (no pixel centre inside it).
+    """
+    sizes = np.array([len(h) for h in hulls])
+    W, ok = _inset_packed(np.concatenate(hulls).astype(float), sizes, d)
+    ends = np.cumsum(sizes)
+    return [W[e - n:e] if good else None for e, n, good in zip(ends, sizes, ok, strict=True)]
+
+
+def _fill_packed(img: np.ndarray, packed, off: np.ndarray) -> None:
+    """Fill the packed inset hulls (``SilhouetteRenderer._packed_hulls``) into ``img`` with 1, ``off`` = the
+    drawing coordinates of ``img[0, 0]``'s centre."""
+    if packed is None:
+        return
+    W, sizes, ok = packed
+    fixed = np.rint((W - off) * _SCALE).astype(np.int32)
+    e = 0
+    for n, good in zip(sizes.tolist(), ok.tolist(), strict=True):
+        if good:
+            cv2.fillConvexPoly(img, fixed[e:e + n], 1, lineType=cv2.LINE_8, shift=_SHIFT)
+        e += n
 
 
 def _check_roi(roi: tuple[int, int, int, int]) -> tuple[int, int, int, int]:
@@ -175,10 +202,13 @@ class SilhouetteRenderer:
         else:
             x0, y0, w, h = _check_roi(roi)
         uv, z = self.project(pose)
-        hulls = self._hulls(uv, z, _INSET_PX)
-        off = np.array([x0 + 0.5, y0 + 0.5])
         img = np.zeros((h, w), np.uint8)
-        order = np.argsort(-z.mean(axis=1)) if labels else range(len(hulls))
+        off = np.array([x0 + 0.5, y0 + 0.5])
+        if not labels:  # a silhouette: one packed pass
+            _fill_packed(img, self._packed_hulls(uv, z), off)
+            return img
+        hulls = self._hulls(uv, z, _INSET_PX)
+        order = np.argsort(-z.mean(axis=1))
         for i in order:
             hull = hulls[i]
             if hull is None:
@@ -226,14 +256,22 @@ class SilhouetteRenderer:
         u, v = uv[..., 0][ok], uv[..., 1][ok]
         x0, y0 = int(np.floor(u.min())) - margin_px, int(np.floor(v.min())) - margin_px
         w, h = max(1, int(np.ceil(u.max())) + margin_px - x0), max(1, int(np.ceil(v.max())) + margin_px - y0)
-        hulls = self._hulls(uv, z, _INSET_PX)
-        off = np.array([x0 + 0.5, y0 + 0.5])
         img = np.zeros((h, w), np.uint8)
-        for hull in hulls:
-            if hull is not None:
-                cv2.fillConvexPoly(img, np.rint((hull - off) * _SCALE).astype(np.int32), 1, lineType=cv2.LINE_8,
-                                   shift=_SHIFT)
+        _fill_packed(img, self._packed_hulls(uv, z), np.array([x0 + 0.5, y0 + 0.5]))
         return img.view(bool), x0, y0
+
+    @staticmethod
+    def _packed_hulls(uv: np.ndarray, z: np.ndarray):
+        """Inset hulls of the drawable parts, packed: ``(vertices, sizes, ok)`` or None (same as ``_hulls``)."""
+        keep = np.flatnonzero(z.min(axis=1) > MIN_DEPTH_M)
+        if keep.size == 0:
+            return None
+        uv32 = uv.astype(np.float32)
+        hl = [cv2.convexHull(uv32[i]) for i in keep]
+        sizes = np.fromiter((len(h) for h in hl), int, len(hl))
+        V = np.concatenate(hl).reshape(-1, 2).astype(float)
+        W, ok = _inset_packed(V, sizes, _INSET_PX)
+        return W, sizes, ok
 
     def render_labels(self, pose: np.ndarray, *, roi: tuple[int, int, int, int] | None = None) -> np.ndarray:
         """Part-label image: 0 background, ``k`` for part ``PART_NAMES[k - 1]`` (1..16).
