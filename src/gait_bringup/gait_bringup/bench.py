@@ -827,6 +827,7 @@ def run_live_suite(work: Path, inp: Input, log: Log, plan: Plan) -> list[dict]:
         return d
 
     one('chain', 1.0, 'paced')
+    one('chain:refined', 1.0, 'refined')
     top = one('chain', 0.0, 'max')
     if not plan.quick and top['sustained_fps'] and math.isfinite(top['sustained_fps']):
         one('chain', min(1.0, 0.5 * top['sustained_fps'] / inp.fps), 'light')
@@ -1264,12 +1265,22 @@ def target_rows(plan, inputs, offline, analyses, mpa, live) -> list[str]:
         held = ref['lat_ms']['held']
         lags = [k['confirmed_frame_index'] - k['frame_index'] for k in ref['key_frames']]
         kl = [k['latency_s'] * 1e3 for k in ref['key_frames'] if k['latency_s'] is not None]
+        c_ref = by.get(('chain:refined', 'refined'))
+        refined = ''
+        if c_ref:
+            a = c_ref['lat_ms']['all']
+            refined = (f'; with the fitter\'s `release: next_key_frame` ({c_ref["name"]}: each frame waits for the '
+                       f'key frame after it, phase interpolated) every JointState comes p50 {f1(a["p50"], 0)} ms, '
+                       f'p95 {f1(a["p95"], 0)} ms, max {f1(a["max"], 0)} ms after its image '
+                       f'({c_ref["joint_states"]} of {c_ref["frames"]})')
         rows.append([f'how late the refined output comes ({ref["name"]})',
-                     f'{held["n"]} frames held for the first key frame: latency p50 {f1(held["p50"], 0)} ms, max '
-                     f'{f1(held["max"], 0)} ms; key frames confirmed {f1(np.mean(lags) if lags else None)} frames '
+                     f'default release (at once): {held["n"]} frames held for the first key frame (latency p50 '
+                     f'{f1(held["p50"], 0)} ms, max {f1(held["max"], 0)} ms), every later frame at once, with the '
+                     f'factors tuned so far (a key frame\'s searches apply to the frames after it); key frames '
+                     f'confirmed {f1(np.mean(lags) if lags else None)} frames '
                      f'(= {f1(np.mean(lags) / ref["bag_fps"] * 1e3 if lags else None, 0)} ms of video) after the '
-                     f'event, received {f1(np.median(kl) if kl else None, 0)} ms (median) after its image was sent',
-                     '-', 'reported'])
+                     f'event, received {f1(np.median(kl) if kl else None, 0)} ms (median) after its image was sent'
+                     f'{refined}', '-', 'reported'])
     # 4. linear growth
     pts = []
     for k in plan.lengths:

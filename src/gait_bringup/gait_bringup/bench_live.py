@@ -32,7 +32,9 @@ INPUT_TOPICS = ('/' + names.TOPIC_IMAGE, '/' + names.TOPIC_MASK, '/' + names.TOP
 #: Process names of a run, in start order.
 ROLES = ('tracker', 'keyframes', 'fitter')
 #: What each run kind starts.
-KINDS = ('chain', 'relay:chain', 'relay:image')
+KINDS = ('chain', 'chain:refined', 'relay:chain', 'relay:image')
+#: Extra fitter arguments of a kind: 'chain:refined' releases each frame at the key frame after it.
+_FITTER_ARGS = {'chain:refined': ['-p', 'release:=next_key_frame']}
 
 #: QoS of every link, for the report.
 QOS_TEXT = [
@@ -179,12 +181,13 @@ class _Procs:
 
 
 def _commands(kind: str, params_file: str) -> dict[str, list[str]]:
-    if kind == 'chain':
+    if kind.startswith('chain'):
         from gait_bringup.live import CHAIN, find_executable
 
-        # Exactly the command line of gait_bringup.live.NodeProcesses.start.
+        # Exactly the command line of gait_bringup.live.NodeProcesses.start (plus _FITTER_ARGS).
         return {exe: [find_executable(pkg, exe), '--ros-args', '--params-file', params_file,
-                      '-p', 'input_qos:=reliable'] for pkg, exe in CHAIN}
+                      '-p', 'input_qos:=reliable', *(_FITTER_ARGS.get(kind, []) if exe == 'fitter' else [])]
+                for pkg, exe in CHAIN}
     mode = kind.split(':', 1)[1]
     return {role: [sys.executable, '-m', 'gait_bringup.relay', role, '--mode', mode] for role in ROLES}
 
@@ -262,13 +265,13 @@ def run(bag, *, kind: str = 'chain', rate: float = 1.0, bag_fps: float = 30.0, n
                                                              raw=True),
                 names.TOPIC_JOINT_STATES: node.create_subscription(JointState, names.TOPIC_JOINT_STATES, on_js,
                                                                    qos, raw=True)}
-        if kind == 'chain':
+        if kind.startswith('chain'):
             subs[names.TOPIC_KEY_FRAMES] = node.create_subscription(KeyFrame, names.TOPIC_KEY_FRAMES, on_kf,
                                                                     qos, raw=True)
         # Ready: the nodes subscribe to what is played, their outputs reach us, and the links between
         # them exist in the graph (then a short grace period for those endpoints to match).
         image_topic, mask_topic = INPUT_TOPICS[0], INPUT_TOPICS[1]
-        links = ([names.TOPIC_TRACKS, names.TOPIC_CYCLE] if kind in ('chain', 'relay:chain')
+        links = ([names.TOPIC_TRACKS, names.TOPIC_CYCLE] if kind in ('chain', 'chain:refined', 'relay:chain')
                  else ['relay/image_1', 'relay/image_2'])
         deadline = time.monotonic() + discovery_timeout_s
         while True:
@@ -375,7 +378,7 @@ def run(bag, *, kind: str = 'chain', rate: float = 1.0, bag_fps: float = 30.0, n
                 continue
             idx = st[0] if st is not None else -1
             if kind != 'chain':
-                held = False
+                held = False  # relays hold nothing; the refined chain holds every frame (reported whole)
             else:
                 # The fitter holds every frame until the first key frame reaches it (the GaitCycle of the
                 # frame that confirms it); from then on each frame is released as it arrives.

@@ -735,7 +735,10 @@ class GaitFitter:
         if self.config.release == 'next_key_frame':
             # Refined output: a frame waits for the key frame after it (phase interpolated, kappa of its own
             # half cycle) and for the searches that key frame started.
-            last, busy = self._kfs[-1].stamp, bool(self._jobs)
+            # Wait for the placement searches and the first factor search, not for later refinements (which,
+            # refined at every key frame, would otherwise hold the frames for good).
+            last = self._kfs[-1].stamp
+            busy = any(j[0] < 2 for j in self._jobs) or (not self._searched and self._factor_job_queued)
             while self._held and ((self._held[0].stamp < last and not busy)
                                   or len(self._held) > self.config.hold_max_frames):
                 out.append(self._fit_keyframe(self._held.popleft()))

@@ -517,3 +517,29 @@ def test_a_turn_starts_a_new_pass_offline():
     assert n_turns == 2 and n0 == 0
     assert min(ious) > 0.8, ious
     assert ious0[1] < 0.6, ious0
+
+
+def test_refined_release_waits_for_the_next_key_frame_only():
+    """``release='next_key_frame'``: a frame comes out once a key frame after it is known (so its phase is
+    interpolated), not later: the factor refinements of later key frames do not hold it."""
+    walk, masks = _walk(n_frames=90, kappa=1.1)
+    fitter = GaitFitter(_config(walk, release='next_key_frame', hold_for_first_search=False), CAM)
+    inputs = _inputs(walk, masks)
+    released_at = {}
+    for n, inp in enumerate(inputs):
+        for r in fitter.step(inp):
+            released_at[r.frame_index] = (n, r)
+    for r in fitter.flush():
+        released_at[r.frame_index] = (len(inputs), r)
+    assert sorted(released_at) == list(range(walk.n_frames))
+    kfs = [int(k) for k in walk.key_frame_indices]
+    for i, (n, r) in released_at.items():
+        nxt = [k for k in kfs if k > i]
+        if not nxt or nxt[0] + LAG >= walk.n_frames:
+            continue
+        if nxt[0] in kfs[:3]:
+            continue  # these wait for the first searches (the leg assignment, the first factor search) too
+        # out within a couple of frames of the next key frame's confirmation
+        assert n <= nxt[0] + LAG + 2, (i, n, nxt[0])
+        if kfs[0] < i:
+            assert r.timing == TIMING_BETWEEN
