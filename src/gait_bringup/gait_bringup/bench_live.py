@@ -39,10 +39,10 @@ _FITTER_ARGS = {'chain:refined': ['-p', 'release:=next_key_frame']}
 #: QoS of every link, for the report.
 QOS_TEXT = [
     ('camera/image_raw, camera/mask, camera/camera_info (player -> nodes)',
-     'reliable, keep last 100, volatile (`QOS_INPUT_RELIABLE`; the nodes run with `input_qos:=reliable`, '
-     'as `demo` and the tests do)'),
+     'reliable, keep all, volatile (`QOS_INPUT_KEEP_ALL`, player and nodes; the nodes run with '
+     '`input_qos:=reliable`, as `demo` and the tests do)'),
     ('gait/tracks, gait/cycle, gait/status, gait/joint_states, gait/key_frames (node -> node / bench)',
-     'reliable, keep last 100, volatile (`QOS_STREAM`)'),
+     'reliable, keep all, volatile (`QOS_STREAM`)'),
     ('bench receiver (status, joint_states, key_frames)', 'reliable, keep last 1000, volatile'),
 ]
 

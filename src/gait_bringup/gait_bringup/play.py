@@ -13,9 +13,11 @@ from gait_common.errors import ConfigError
 def _qos(kind: str):
     from rclpy.qos import qos_profile_sensor_data
 
-    from gait_common.node_util import QOS_INPUT_RELIABLE
+    from gait_common.node_util import QOS_INPUT_KEEP_ALL
 
-    return QOS_INPUT_RELIABLE if kind == 'reliable' else qos_profile_sensor_data
+    # KEEP_ALL: a KEEP_LAST writer discards samples its reliable readers have not acknowledged yet, so a replay
+    # on a loaded machine could lose images at the player.
+    return QOS_INPUT_KEEP_ALL if kind == 'reliable' else qos_profile_sensor_data
 
 
 class Player:

@@ -11,8 +11,8 @@ is patched to the input's, so the measured rate and latency are those of DDS plu
 - ``--mode image``: every hop forwards the whole image (``relay/image_1``, ``relay/image_2``), so each
   of the three processes receives and sends every image.
 
-QoS: inputs as the nodes with ``input_qos:=reliable`` (reliable, keep last 100, volatile), outputs as
-their derived streams (``QOS_STREAM``: reliable, keep last 100, volatile).
+QoS: inputs as the nodes with ``input_qos:=reliable`` (``QOS_INPUT_KEEP_ALL``: reliable, keep all, volatile),
+outputs as their derived streams (``QOS_STREAM``: reliable, keep all, volatile).
 """
 
 from __future__ import annotations
@@ -78,7 +78,7 @@ def make_node(role: str, mode: str = 'chain'):
     from rclpy.node import Node
     from sensor_msgs.msg import Image
 
-    from gait_common.node_util import QOS_INPUT_RELIABLE, QOS_STREAM
+    from gait_common.node_util import QOS_INPUT_KEEP_ALL, QOS_STREAM
 
     if role not in ROLES:
         msg = f'role must be one of {ROLES}, got {role!r}'
@@ -97,9 +97,9 @@ def make_node(role: str, mode: str = 'chain'):
             pub.publish(raw if template is None else patch_stamp(template, raw))
 
     # A camera input is reliable like the nodes' with input_qos:=reliable; a derived stream is QOS_STREAM.
-    in_qos = QOS_INPUT_RELIABLE if trigger == names.TOPIC_IMAGE else QOS_STREAM
+    in_qos = QOS_INPUT_KEEP_ALL if trigger == names.TOPIC_IMAGE else QOS_STREAM
     node.create_subscription(trigger_type, trigger, on_trigger, in_qos, raw=True)
-    node.create_subscription(Image, names.TOPIC_MASK, lambda raw: None, QOS_INPUT_RELIABLE, raw=True)
+    node.create_subscription(Image, names.TOPIC_MASK, lambda raw: None, QOS_INPUT_KEEP_ALL, raw=True)
     node.relay_count = count
     return node
 

@@ -716,7 +716,8 @@ class GaitFitter:
                     out.append(self._skip(h))
             return out
         deferred = self.config.release == 'end' and not self._searched and len(self._held) < self.config.hold_max_frames
-        if not deferred:  # offline ('end') the searches wait for the whole sequence (or a hold overflow)
+        # A frame shed upstream under overload costs no search time either: the searches wait for the next frame.
+        if not deferred and fr.reason != 'shed':  # offline ('end') they wait for the whole sequence (or an overflow)
             self._prepare()
             self._run_jobs(self.config.search_budget)
         self._held.append(fr)

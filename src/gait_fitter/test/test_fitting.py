@@ -543,3 +543,18 @@ def test_refined_release_waits_for_the_next_key_frame_only():
         assert n <= nxt[0] + LAG + 2, (i, n, nxt[0])
         if kfs[0] < i:
             assert r.timing == TIMING_BETWEEN
+
+
+def test_a_shed_frame_costs_no_search_renders():
+    """Under overload (status 'shed' from upstream) step() reports the frame without running the searches."""
+    walk, masks = _walk(kappa=1.1)
+    fitter = GaitFitter(_config(walk, hold_for_first_search=False), CAM)
+    inputs = _inputs(walk, masks)
+    for inp in inputs[:30]:
+        fitter.step(inp)
+    assert fitter._jobs  # searches under way
+    n0 = fitter.stats['renders']
+    shed = FitInput(30, inputs[30].stamp_ns, None, inputs[30].cycle, status='shed', detail='overload')
+    out = fitter.step(shed)
+    assert fitter.stats['renders'] == n0
+    assert [(r.frame_index, r.fitted, r.reason) for r in out][-1] == (30, False, 'shed')
