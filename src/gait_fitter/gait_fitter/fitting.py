@@ -249,6 +249,9 @@ class FitterConfig:
     #: continue over the following frames; their results apply when they finish. 0 = finish every search
     #: inside the step that starts it.
     search_budget: int = 16
+    #: Of that, at most this many renders a step on the online factor refinements once the first factor search
+    #: has ended (0 = no separate limit).
+    refine_budget: int = 6
     #: Frames of the first key frame are held until its searches finish (at most hold_max_frames).
     hold_for_first_search: bool = False
     #: When a fitted frame is released: 'immediate' (as soon as it comes, phase extrapolated from the last key
@@ -298,7 +301,7 @@ class FitterConfig:
         ints_ge = {'hold_max_frames': 0, 'min_person_px': 1, 'search_subsample': 1, 'search_max_frames': 1,
                    'arm_max_evals': 3, 'window_frames': 2, 'correction_max_evals': 3, 'key_frame_history': 2, 'height_window': 1,
                    'per_frame_max_evals': 1,
-                   'rqi_downsample': 0, 'rqi_person_px': 10, 'search_budget': 0}
+                   'rqi_downsample': 0, 'rqi_person_px': 10, 'search_budget': 0, 'refine_budget': 0}
         for name, lo in ints_ge.items():
             v = getattr(self, name)
             if not isinstance(v, int) or v < lo:
@@ -1207,10 +1210,17 @@ class GaitFitter:
                 self._queue(2, self._factor_job(full=not self._searched))
 
     def _run_jobs(self, budget: int) -> None:
-        """Advance the queued searches by ``budget`` RQI renders (0: run them all to the end)."""
+        """Advance the queued searches by ``budget`` RQI renders (0: run them all to the end).
+
+        Once the first factor search has ended, a step spends at most ``refine_budget`` renders on the factor
+        refinements (they only polish factors already in use), the rest of ``budget`` on placement searches.
+        """
         start = self.stats['renders']
+        refine = self.config.refine_budget if budget > 0 and self._searched else 0
         while self._jobs and (budget <= 0 or self.stats['renders'] - start < budget):
             job = min(self._jobs, key=lambda j: (j[0], j[1]))  # placement first, then key instants, factors
+            if refine and job[0] >= 2 and self.stats['renders'] - start >= refine:
+                break
             try:
                 next(job[2])
             except StopIteration:
