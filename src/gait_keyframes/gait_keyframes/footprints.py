@@ -171,8 +171,10 @@ def foot_boundary(mask: np.ndarray, *, foot_region_fraction: float = 0.15) -> np
 
 
 def _apply_h(H: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    """Points through a homography; a point mapped to infinity (w = 0) comes out NaN, without a warning."""
     q = pts @ H[:, :2].T + H[:, 2]
-    return q[:, :2] / q[:, 2:3]
+    with np.errstate(divide='ignore', invalid='ignore'):
+        return q[:, :2] / q[:, 2:3]
 
 
 def _has_neighbour(a: np.ndarray, b: np.ndarray, tol: float) -> np.ndarray:
@@ -325,6 +327,7 @@ class FootprintDetector:
             if len(b) > cap:
                 b = b[np.linspace(0, len(b) - 1, cap).round().astype(int)]
             pts = _apply_h(H, b) if len(b) else b
+            pts = pts[np.all(np.isfinite(pts), axis=1)]  # a degenerate homography sends some to infinity
         self._frames.append(_Frame(index, int(stamp), H, pts))
         self._last = index
 
@@ -379,7 +382,12 @@ class FootprintDetector:
         band = cp[:, 1] >= cp[:, 1].max() - cfg.contact_band_px
         stab = cp[band].mean(axis=0)
         Hp = by_index[P].H
-        img = _apply_h(np.linalg.inv(Hp), stab[None, :])[0]
+        try:
+            img = _apply_h(np.linalg.inv(Hp), stab[None, :])[0]
+        except np.linalg.LinAlgError:
+            return None
+        if not np.all(np.isfinite(img)):
+            return None  # no image point for it: not published rather than published as NaN
         return Footprint(
             peak_frame_index=P,
             peak_stamp_ns=int(ev.stamp_ns),

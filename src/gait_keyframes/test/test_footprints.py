@@ -291,3 +291,23 @@ def test_neighbour_search_matches_brute_force():
         ref = ((np.linalg.norm(a[:, None] - b[None], axis=2) <= tol).any(axis=1) if len(b)
                else np.zeros(len(a), bool))
         np.testing.assert_array_equal(_has_neighbour(a, b, tol), ref)
+
+
+def test_degenerate_homography_gives_no_nan_footprint_and_no_warning():
+    """A homography that sends the foot points to infinity (w = 0, e.g. a broken upstream estimate): those
+    points are dropped quietly and no footprint is published with a NaN position."""
+    import warnings
+
+    g = Gait(T=24, direction=1, x0=60.0)
+    det = FootprintDetector()
+    out = []
+    bad = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 0.0]])  # w = 0: every point to infinity
+    with warnings.catch_warnings():
+        warnings.simplefilter('error', RuntimeWarning)
+        for t in range(5 * 24):
+            out += det.step(t, t * FRAME_NS, g.mask(t), bad if 30 <= t < 60 else np.eye(3))
+            for p in g.peaks(5 * 24):
+                if p + 10 == t:
+                    out += det.add_peak(peak_event(p))
+    assert out
+    assert all(np.all(np.isfinite(f.image_point)) and np.all(np.isfinite(f.stabilised_point)) for f in out)
