@@ -177,9 +177,13 @@ class SerialWorker:
     """
 
     def __init__(self, handle, *, max_backlog: int, max_queue: int | None = None, stub=None,
-                 max_stubs: int | None = None, name: str = 'gait_worker', logger=None) -> None:
+                 max_stubs: int | None = None, name: str = 'gait_worker', logger=None, alive=None) -> None:
         self.handle = handle
         self.logger = logger
+        #: ``alive()`` False = the ROS context is shutting down: a failure then is the shutdown, not a bug.
+        self.alive = alive
+        #: Messages that could not be handled because the node was shutting down.
+        self.unhandled_at_shutdown = 0
         self.max_backlog = max_backlog
         self.max_queue = int(max_queue) if max_queue is not None else queue_limit(max_backlog)
         self.max_stubs = int(max_stubs) if max_stubs is not None else 100 * self.max_queue
@@ -278,6 +282,12 @@ class SerialWorker:
             try:
                 self.handle(kind, msg, shed)
             except Exception as err:  # noqa: BLE001 - a bug must not kill the node; it is counted and logged
+                if self.alive is not None and not self.alive():
+                    # Shutting down (Ctrl-C / SIGTERM shut the context first): publishing fails; say so once.
+                    self.unhandled_at_shutdown += 1
+                    if self.unhandled_at_shutdown == 1 and self.logger is not None:
+                        self.logger.warning('shutting down: the messages still queued are not published')
+                    continue
                 self.errors += 1
                 self.last_error = f'{type(err).__name__}: {err}'
                 if self.logger is not None:

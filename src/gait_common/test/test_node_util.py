@@ -162,3 +162,34 @@ def test_share_gil_lets_a_waiting_thread_in_quickly():
         t.join()
         sys.setswitchinterval(old)
     assert fast < 0.5 * slow, (fast, slow)
+
+
+def test_worker_failures_while_shutting_down_are_not_reported_as_bugs():
+    """Once the context is shut down, publishing fails: the worker counts it and warns once, not a traceback
+    per message; while alive, a failure is still an error with its traceback."""
+    logged = []
+
+    class Log:
+        def warning(self, m):
+            logged.append(('warning', m))
+
+        def error(self, m):
+            logged.append(('error', m))
+
+    alive = [True]
+
+    def handle(kind, msg, shed):
+        raise RuntimeError('publisher context is invalid')
+
+    w = SerialWorker(handle, max_backlog=5, stub=_stub, logger=Log(), alive=lambda: alive[0])
+    w.submit('frame', 1, sheddable=True)
+    w.stop()
+    assert w.errors == 1 and logged[0][0] == 'error' and 'Traceback' in logged[0][1]
+    logged.clear()
+    alive[0] = False
+    w = SerialWorker(handle, max_backlog=5, stub=_stub, logger=Log(), alive=lambda: alive[0])
+    for i in range(3):
+        w.submit('frame', i, sheddable=True)
+    w.stop()
+    assert w.errors == 0 and w.unhandled_at_shutdown == 3
+    assert logged == [('warning', 'shutting down: the messages still queued are not published')]

@@ -53,7 +53,8 @@ class FitterNode(Node):
         # A GaitCycle is small (a header and the recent key frames, which time the frames after it): refused
         # at the queue cap it is kept whole and handled as shed.
         self.worker = SerialWorker(self._handle, max_backlog=int(p['max_backlog_frames']), stub=lambda _k, m: m,
-                                   name='gait_fitter', logger=self.get_logger())
+                                   name='gait_fitter', logger=self.get_logger(),
+                                   alive=self.context.ok)
         self.create_subscription(GaitCycle, names.TOPIC_CYCLE, lambda m: self.worker.submit('cycle', m, sheddable=True),
                                  QOS_STREAM)
         self.create_subscription(Image, names.TOPIC_MASK, lambda m: self.worker.submit('mask', m, droppable=True),

@@ -59,7 +59,8 @@ class KeyframesNode(Node):
         self.pub_kf = self.create_publisher(KeyFrame, names.TOPIC_KEY_FRAMES, QOS_STREAM)
         self.pub_fp = self.create_publisher(Footprint, names.TOPIC_FOOTPRINTS, QOS_STREAM)
         self.worker = SerialWorker(self._handle, max_backlog=int(p['max_backlog_frames']), stub=_tracks_stub,
-                                   name='gait_keyframes', logger=self.get_logger())
+                                   name='gait_keyframes', logger=self.get_logger(),
+                                   alive=self.context.ok)
         qos = input_qos(p['input_qos'])
         self.create_subscription(Tracks, names.TOPIC_TRACKS, lambda m: self.worker.submit('tracks', m, sheddable=True),
                                  QOS_STREAM)

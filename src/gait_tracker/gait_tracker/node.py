@@ -44,7 +44,8 @@ class TrackerNode(Node):
             stamps=StampCheckConfig(clock_jump_ns=int(p['clock_jump_s'] * 1e9)))
         self.pub = self.create_publisher(Tracks, names.TOPIC_TRACKS, QOS_STREAM)
         self.worker = SerialWorker(self._handle, max_backlog=int(p['max_backlog_frames']), stub=_image_stub,
-                                   name='gait_tracker', logger=self.get_logger())
+                                   name='gait_tracker', logger=self.get_logger(),
+                                   alive=self.context.ok)
         qos = input_qos(p['input_qos'])
         self.create_subscription(Image, names.TOPIC_IMAGE, lambda m: self.worker.submit('image', m, sheddable=True),
                                  qos, event_callbacks=qos_warning_callbacks(self, names.TOPIC_IMAGE))
