@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -53,6 +55,32 @@ def count_frames(path, topic: str) -> int:
     return sum(1 for t, *_ in read_raw(path, topics=[topic]))
 
 
+class _StopOnSigint:
+    """Ctrl-C (SIGINT) asks the read loop to stop at the next message, so the frames read so far are finished
+    and the output bag is closed properly; a second Ctrl-C interrupts at once. Only in the main thread (a
+    signal handler cannot be set elsewhere); elsewhere SIGINT keeps its default behaviour."""
+
+    def __init__(self) -> None:
+        self.requested = False
+        self._old = None
+
+    def _handler(self, signum, frame) -> None:
+        if self.requested:
+            raise KeyboardInterrupt
+        self.requested = True
+        print('process: interrupted; finishing the frames read so far (Ctrl-C again to stop at once)',
+              file=sys.stderr)
+
+    def __enter__(self) -> _StopOnSigint:
+        if threading.current_thread() is threading.main_thread():
+            self._old = signal.signal(signal.SIGINT, self._handler)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self._old is not None:
+            signal.signal(signal.SIGINT, self._old)
+
+
 def process_bag(in_bag, out_bag, *, params=None, image_topic=names.TOPIC_IMAGE, mask_topic=names.TOPIC_MASK,
                 info_topic=names.TOPIC_CAMERA_INFO, overwrite=False, progress=False,
                 online=False) -> tuple[RunSummary, ReadReport]:
@@ -78,7 +106,7 @@ def process_bag(in_bag, out_bag, *, params=None, image_topic=names.TOPIC_IMAGE, 
     wrong_type: dict[tuple[str, str], int] = {}
     decode_errors: dict[tuple[str, str], int] = {}
     t0 = time.perf_counter()
-    with BagWriter(out_bag, overwrite=overwrite) as writer:
+    with _StopOnSigint() as stop, BagWriter(out_bag, overwrite=overwrite) as writer:
         last_t = [0]
 
         def emit(outputs):
@@ -92,6 +120,9 @@ def process_bag(in_bag, out_bag, *, params=None, image_topic=names.TOPIC_IMAGE, 
                 summary.add(topic, msg)
 
         for topic, msgtype, _t, raw in read_raw(in_bag, topics=list(topics), report=report):
+            if stop.requested:
+                summary.interrupted = True
+                break
             kind = topics['/' + topic.lstrip('/')]
             if msgtype != expected[kind]:
                 wrong_type[(topic, msgtype)] = wrong_type.get((topic, msgtype), 0) + 1
@@ -113,6 +144,7 @@ def process_bag(in_bag, out_bag, *, params=None, image_topic=names.TOPIC_IMAGE, 
             else:
                 emit(pipeline.on_camera_info(msg))
         emit(pipeline.finish())
+    summary.interrupted = stop.requested  # (also when Ctrl-C came after the last message was read)
     for (topic, msgtype), n in wrong_type.items():
         report.errors.append(f'{topic}: {n} messages of type {msgtype} skipped '
                              f'(expected {expected[topics["/" + topic.lstrip("/")]]})')
@@ -148,6 +180,9 @@ def main(argv=None) -> int:
         return 2
     except KeyboardInterrupt:
         print(f'process: interrupted; what was processed so far is in {args.output}', file=sys.stderr)
+        return 130
+    if summary.interrupted:
+        print(f'process: interrupted; the frames read until then are in {args.output}', file=sys.stderr)
         return 130
     for line in summary.lines():
         print(line)

@@ -22,6 +22,8 @@ class RunSummary:
     outcomes: dict[str, int] = field(default_factory=dict)
     wall_s: float = 0.0
     cadence: float = math.nan
+    #: Ctrl-C stopped the reading: the outputs cover the frames read until then.
+    interrupted: bool = False
 
     def add(self, topic: str, msg) -> None:
         topic = topic.lstrip('/')
