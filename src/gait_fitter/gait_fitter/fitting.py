@@ -120,7 +120,7 @@ RELEASES = ('immediate', 'next_key_frame', 'end')
 #: Overrides of the offline (whole-sequence) use, e.g. ``gait_bringup process``: every frame held to the end
 #: (at most 300), the factors searched once over all of it, no per-step search budget, key instants refined.
 OFFLINE_OVERRIDES = {'release': 'end', 'search_budget': 0, 'hold_max_frames': 300, 'window_frames': 300,
-                     'key_frame_time_range_s': 0.06}
+                     'key_frame_time_range_s': 0.06, 'turn_confirm_steps': 2}
 KAPPA_BLENDS = ('piecewise', 'linear')
 KAPPA_SOURCES = ('footprints', 'silhouette')
 
@@ -214,10 +214,13 @@ class FitterConfig:
     phase_step: float = 0.02
     #: RQI evaluations of the 'search' correction (Nelder-Mead over phase and position).
     correction_max_evals: int = 8
-    #: A walker turning back: two steps (footprint to footprint) each longer than this against the direction of
-    #: the step before them end the pass; the fitter releases what it holds from before the turn, forgets the key
+    #: A walker turning back: ``turn_confirm_steps`` steps (footprint to footprint) each longer than this against
+    #: the direction of the step before them end the pass; the fitter releases what it holds from before the turn, forgets the key
     #: frames and footprints (the body and the factors stay) and starts a new pass at the turn (0 = never).
     turn_min_step_m: float = 0.15
+    #: Reversed steps that confirm a turn: 1 online (the pass ends about a step after the turn), 2 in the
+    #: offline overrides (the frames are held anyway, so the extra step costs nothing there).
+    turn_confirm_steps: int = 1
     #: Frames kept for refinement and key-frame measurement (bounded memory).
     window_frames: int = 150
     #: Key frames remembered (older ones are dropped).
@@ -301,7 +304,8 @@ class FitterConfig:
         ints_ge = {'hold_max_frames': 0, 'min_person_px': 1, 'search_subsample': 1, 'search_max_frames': 1,
                    'arm_max_evals': 3, 'window_frames': 2, 'correction_max_evals': 3, 'key_frame_history': 2, 'height_window': 1,
                    'per_frame_max_evals': 1,
-                   'rqi_downsample': 0, 'rqi_person_px': 10, 'search_budget': 0, 'refine_budget': 0}
+                   'rqi_downsample': 0, 'rqi_person_px': 10, 'search_budget': 0, 'refine_budget': 0,
+                   'turn_confirm_steps': 1}
         for name, lo in ints_ge.items():
             v = getattr(self, name)
             if not isinstance(v, int) or v < lo:
@@ -1003,21 +1007,21 @@ class GaitFitter:
             del self._kfs[:len(self._kfs) - self.config.key_frame_history]
 
     def _detect_turn(self) -> int | None:
-        """Stamp of a turn, or None: the last two steps (footprint to footprint on the floor, each longer than
-        ``turn_min_step_m``; shorter ones, e.g. the feet side by side while turning, are skipped) both go
-        against the one before them. The turn is put midway between the last footprint of the way there and
-        the next one (the double support at which the walker turned)."""
-        m = self.config.turn_min_step_m
+        """Stamp of a turn, or None: the last ``turn_confirm_steps`` steps (footprint to footprint on the floor,
+        each longer than ``turn_min_step_m``; shorter ones, e.g. the feet side by side while turning, are
+        skipped) all go against the one before them. The turn is put midway between the last footprint of
+        the way there and the next one (the double support at which the walker turned)."""
+        m, k = self.config.turn_min_step_m, self.config.turn_confirm_steps
         if m <= 0:
             return None
         pts = [(fp.stamp_ns, self._fp_floor(fp)) for _, fp in sorted(self._fps.items())][-8:]
         pts = [(t, xy) for t, xy in pts if xy is not None]
         steps = [(i, pts[i + 1][1][0] - pts[i][1][0]) for i in range(len(pts) - 1)]
         steps = [(i, d) for i, d in steps if abs(d) > m]
-        if len(steps) < 3:
+        if len(steps) < k + 1:
             return None
-        (i0, d0), (_, d1), (_, d2) = steps[-3:]
-        if d1 * d0 < 0 and d2 * d0 < 0 and i0 + 2 < len(pts):
+        i0, d0 = steps[-k - 1]
+        if all(d * d0 < 0 for _, d in steps[-k:]) and i0 + 2 < len(pts):
             return int((pts[i0 + 1][0] + pts[i0 + 2][0]) // 2)
         return None
 

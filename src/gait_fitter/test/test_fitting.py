@@ -558,3 +558,17 @@ def test_a_shed_frame_costs_no_search_renders():
     out = fitter.step(shed)
     assert fitter.stats['renders'] == n0
     assert [(r.frame_index, r.fitted, r.reason) for r in out][-1] == (30, False, 'shed')
+
+
+def test_a_turn_is_detected_a_step_after_it_online():
+    """Online (frames released at once) the pass ends one reversed step after the turn: the walk fits better
+    than with two steps of confirmation or with no turn handling."""
+    walk, masks, turns = _folded_walk()
+    means = {}
+    for k, m in ((1, 0.15), (2, 0.15), (1, 0.0)):
+        fitter = GaitFitter(_config(walk, hold_for_first_search=False, turn_confirm_steps=k, turn_min_step_m=m), CAM)
+        res = _run(fitter, _inputs(walk, masks))
+        assert [r.frame_index for r in res] == list(range(walk.n_frames))
+        means[(k, m)] = (fitter.turns, float(np.mean(_iou(res, masks))))
+    assert means[(1, 0.15)][0] == 2 and means[(1, 0.0)][0] == 0
+    assert means[(1, 0.15)][1] > max(means[(2, 0.15)][1], means[(1, 0.0)][1]) + 0.05, means
