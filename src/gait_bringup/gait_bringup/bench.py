@@ -37,7 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gait_common import names
+from gait_common import names, sysinfo
 
 #: Sagittal joints compared with MediaPipe and the ground truth, JointState indices.
 HIP_KNEE = {'l_p_hip': 4, 'r_p_hip': 5, 'l_knee': 6, 'r_knee': 7}
@@ -124,23 +124,13 @@ def _dist_version(*names_: str) -> str:
 
 
 def _git(*args: str) -> str:
-    try:
-        return subprocess.run(['git', *args], cwd=ROOT, capture_output=True, text=True, timeout=10).stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        return ''
+    return sysinfo.git(ROOT, *args)
 
 
 def machine_info() -> dict:
     import cv2
 
-    cpu = ''
-    try:
-        for line in Path('/proc/cpuinfo').read_text().splitlines():
-            if line.startswith('model name'):
-                cpu = line.split(':', 1)[1].strip()
-                break
-    except OSError:
-        pass
+    cpu = sysinfo.cpu_model()
     mem = ''
     try:
         for line in Path('/proc/meminfo').read_text().splitlines():
@@ -165,15 +155,8 @@ def machine_info() -> dict:
         'rmw_version': _dist_version('ros-rmw-fastrtps-cpp', 'ros-jazzy-rmw-fastrtps-cpp'),
         'rosbags': _dist_version('rosbags'),
         'git_commit': (commit[:12] + (' (uncommitted changes)' if dirty else '')) if commit else 'unknown',
-        'loadavg_start': _loadavg(),
+        'loadavg_start': sysinfo.loadavg(),
     }
-
-
-def _loadavg() -> str:
-    try:
-        return ' '.join(Path('/proc/loadavg').read_text().split()[:3])
-    except OSError:
-        return 'n/a'
 
 
 # ------------------------------------------------------------------------------------------------------
@@ -1104,7 +1087,7 @@ def write_report(path: Path, *, plan, machine, log, inputs, skipped, offline, an
          f'{mv.get("mediapipe", "n/a")} / {mv.get("numpy", "n/a")} / {mv.get("cv2", "n/a")}'],
         ['matplotlib (`.bench-venv`)', mpl_version or 'n/a'],
         ['git commit', machine['git_commit']],
-        ['load average (1, 5, 15 min) at start / end', f'{machine["loadavg_start"]} / {_loadavg()}'],
+        ['load average (1, 5, 15 min) at start / end', f'{machine["loadavg_start"]} / {sysinfo.loadavg()}'],
     ])
     L += ['The load average shows whether other work shared the 2 cores during the run; wall-clock rates '
           'suffer from it first, CPU times much less.', '']

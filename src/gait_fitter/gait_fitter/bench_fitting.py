@@ -56,7 +56,6 @@ import ast
 import math
 import os
 import platform
-import subprocess
 import sys
 import time
 from dataclasses import dataclass, field
@@ -64,6 +63,7 @@ from pathlib import Path
 
 import numpy as np
 
+from gait_common import sysinfo
 from gait_common.camera import CameraModel
 from gait_fitter import fitting as _fitting
 from gait_fitter.render import rqi
@@ -630,27 +630,14 @@ def run_casia(casia_dir: Path, *, lag: int, rows=ROWS, quick: bool = False, log=
 
 
 def _git(*args: str) -> str:
-    try:
-        return subprocess.run(['git', *args], cwd=ROOT, capture_output=True, text=True, timeout=10).stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        return ''
+    return sysinfo.git(ROOT, *args)
 
 
 def machine_info() -> dict:
     import cv2
 
-    cpu = platform.processor() or 'unknown'
-    try:
-        for line in Path('/proc/cpuinfo').read_text().splitlines():
-            if line.startswith('model name'):
-                cpu = line.split(':', 1)[1].strip()
-                break
-    except OSError:
-        pass
-    try:
-        load = ' '.join(Path('/proc/loadavg').read_text().split()[:3])
-    except OSError:
-        load = 'n/a'
+    cpu = sysinfo.cpu_model() or platform.processor() or 'unknown'
+    load = sysinfo.loadavg()
     commit = _git('rev-parse', '--short=12', 'HEAD') or 'unknown'
     dirty = [ln.split(maxsplit=1)[-1] for ln in _git('status', '--porcelain', '--untracked-files=no', '--',
                                                      'src/gait_fitter/gait_fitter', 'src/gait_common').splitlines()]
