@@ -324,6 +324,22 @@ def long_bag(tmp_path_factory) -> Path:
     return p
 
 
+#: Frames in the bag that `process` is killed or interrupted on. Long enough that the first output chunk
+#: (about 1.7 s into a 5.6 s run here) lands well before the end: the walker leaves the view after about 120
+#: frames, and the empty frames after it still cost the tracker its full time. At 300 frames the run was over
+#: before a 100 kB threshold was crossed, and the interrupt came during interpreter exit (CI, stop 8).
+INTERRUPT_FRAMES = 1200
+
+
+@pytest.fixture(scope='module')
+def interrupt_bag(tmp_path_factory) -> Path:
+    from gait_bringup.make_bag import BagSpec, write_bag
+
+    p = tmp_path_factory.mktemp('long') / f'bag{INTERRUPT_FRAMES}'
+    write_bag(p, BagSpec(n_frames=INTERRUPT_FRAMES))
+    return p
+
+
 def _process_popen(in_bag, out, params) -> subprocess.Popen:
     cmd = [find_executable('gait_bringup', 'process'), str(in_bag), '-o', str(out), '--params', str(params),
            '--no-progress']
@@ -346,10 +362,10 @@ def _wait_for_output(proc, out: Path, min_bytes: int, timeout: float) -> None:
 
 
 @pytest.fixture(scope='module')
-def killed_output(long_bag, fast_params, tmp_path_factory):
-    """`process` on a 300-frame bag SIGKILLed once its first output chunks are on disk (well before the end)."""
+def killed_output(interrupt_bag, fast_params, tmp_path_factory):
+    """`process` on a long bag SIGKILLed once its first output chunks are on disk (well before the end)."""
     out = tmp_path_factory.mktemp('killed') / 'out'
-    proc = _process_popen(long_bag, out, fast_params)
+    proc = _process_popen(interrupt_bag, out, fast_params)
     try:
         _wait_for_output(proc, out, 60_000, timeout=TIMEOUT_S)
         alive = proc.poll() is None
@@ -378,17 +394,18 @@ def test_killed_process_output_holds_the_statuses_written_so_far(killed_output):
 
     statuses = [deserialize_message(raw, FrameStatus) for topic, _, _, raw in read_raw(killed_output)
                 if topic.lstrip('/') == names.TOPIC_STATUS]
-    assert 5 <= len(statuses) < 300, len(statuses)  # killed mid-run
+    assert 5 <= len(statuses) < INTERRUPT_FRAMES, len(statuses)  # killed mid-run
     assert [s.frame_index for s in statuses] == list(range(len(statuses)))
 
 
 @pytest.fixture(scope='module')
-def interrupted(long_bag, fast_params, tmp_path_factory):
-    """`process` interrupted by Ctrl-C (SIGINT) half-way: (exit code, stdout, stderr, output)."""
+def interrupted(interrupt_bag, fast_params, tmp_path_factory):
+    """`process` interrupted by Ctrl-C (SIGINT) once its first output chunk is on disk: (exit code, stdout,
+    stderr, output)."""
     out = tmp_path_factory.mktemp('interrupted') / 'out'
-    proc = _process_popen(long_bag, out, fast_params)
+    proc = _process_popen(interrupt_bag, out, fast_params)
     try:
-        _wait_for_output(proc, out, 100_000, timeout=TIMEOUT_S)
+        _wait_for_output(proc, out, 20_000, timeout=TIMEOUT_S)
         proc.send_signal(signal.SIGINT)
         stdout, stderr = proc.communicate(timeout=60)
     finally:
@@ -404,6 +421,19 @@ def test_interrupted_process_closes_its_output(interrupted):
     n = len(list(read_raw(out, report=report)))
     assert not report.truncated and n > 0, report.summary()
     assert (out / 'metadata.yaml').is_file()
+
+
+def test_interrupted_process_accounts_for_every_frame_it_read(interrupted):
+    """Stopped part-way, and each frame read before the stop has its status, in order, none missing."""
+    from rclpy.serialization import deserialize_message
+
+    from gait_msgs.msg import FrameStatus
+
+    *_, out = interrupted
+    statuses = [deserialize_message(raw, FrameStatus) for topic, _, _, raw in read_raw(out)
+                if topic.lstrip('/') == names.TOPIC_STATUS]
+    assert 0 < len(statuses) < INTERRUPT_FRAMES, len(statuses)
+    assert [s.frame_index for s in statuses] == list(range(len(statuses)))
 
 
 def test_interrupted_process_exits_without_a_traceback(interrupted):
