@@ -265,7 +265,7 @@ def fit_row(seq: Sequence, overrides: dict, lag: int, mod=_fitting) -> dict:
     ok = [r for r in res if r.fitted and r.pose is not None]
     row = {'frames': seq.n_frames, 'fitted': len(ok), 'cpu_ms': 1e3 * cpu / seq.n_frames, 'worst_step_ms': 1e3 * worst,
            'renders': int(getattr(fitter, 'stats', {}).get('renders', -1)),
-           'factors': tuple(float(v) for v in fitter.factors) if hasattr(fitter, 'factors') else (),
+           'factors': _factors(fitter),
            'reasons': sorted({r.reason for r in res if not r.fitted}),
            'masks': {r.frame_index: r.model_mask for r in ok if r.model_mask is not None}}
     if not ok:
@@ -281,6 +281,19 @@ def fit_row(seq: Sequence, overrides: dict, lag: int, mod=_fitting) -> dict:
                iou=float(np.mean([rqi(r.model_mask, seq.masks[r.frame_index]) for r in ok])),
                ious={r.frame_index: rqi(r.model_mask, seq.masks[r.frame_index]) for r in ok})
     return row
+
+
+def _factors(fitter) -> tuple[float, ...]:
+    """(knee, shoulder, elbow, shoulder offset in degrees) of a fitter; () when it has none."""
+    if not hasattr(fitter, 'factors'):
+        return ()
+    return tuple(float(v) for v in fitter.factors) + (math.degrees(getattr(fitter, 'shoulder_offset', 0.0)),)
+
+
+def _factors_text(f: tuple[float, ...]) -> str:
+    if len(f) < 3:
+        return '-'
+    return '/'.join(f'{v:.2f}' for v in f[:3]) + (f' ({f[3]:+.1f} deg)' if len(f) > 3 else '')
 
 
 def oracle_prior(seq: Sequence) -> dict[str, float]:
@@ -366,8 +379,9 @@ def reading(summary: dict) -> list[str]:
         label = 'DeepMimic-rendered' if group == 'deepmimic' else 'synthetic'
         if miss:
             parts = [f'{j} {k["rmse"][j]:.1f} deg (oracle prior {o["rmse"][j]:.1f}: '
-                     + ('the perfectly timed untuned curve is over the target already: the curve\'s shape, which the '
-                        'factors only scale about zero, limits this joint)' if o['rmse'][j] > TARGETS[j] else
+                     + ('the perfectly timed untuned curve is over the target already: the fit has to correct the '
+                        'curve\'s shape, with factors about zero and, for the shoulder, an offset)'
+                        if o['rmse'][j] > TARGETS[j] else
                         'within the target, so the miss is the fit\'s)') for j in miss]
             L.append(f'- {label}: keyframe misses {"; ".join(parts)}.')
         else:
@@ -607,7 +621,7 @@ def run_casia(casia_dir: Path, *, lag: int, rows=ROWS, quick: bool = False, log=
             w['rows'][name] = {'iou': float(np.mean(list(ious.values()))) if ious else math.nan, 'ious': ious,
                                'fitted': len(ok), 'frames': len(masks), 'cpu_ms': 1e3 * cpu / len(masks),
                                'worst_step_ms': 1e3 * worst, 'height_m': float(fitter.person_height_m),
-                               'factors': tuple(float(v) for v in fitter.factors),
+                               'factors': _factors(fitter),
                                'masks': {x.frame_index: x.model_mask for x in ok}}
             r = w['rows'][name]
             log(f'  {vid.stem} {name:10s} fitted {len(ok)}/{len(masks)}  mean IoU {r["iou"]:.3f}  cpu '
@@ -704,13 +718,13 @@ def write_markdown(report: dict, path: Path, *, machine: dict, command: str, arg
     L += reading(report['summary'])
     L += ['## Per sequence', '',
           '| sequence | row | hip | knee | shoulder | elbow | per-frame l/r hip/knee | IoU | CPU ms/frame '
-          '| worst step ms | CPU / keyframe | fitted | factors knee/shoulder/elbow |',
+          '| worst step ms | CPU / keyframe | fitted | factors knee/shoulder/elbow (shoulder offset) |',
           '|---|---|---|---|---|---|---|---|---|---|---|---|---|']
     for e in report['sequences']:
         ref = e['rows'].get('keyframe')
         for name, r in e['rows'].items():
             rm, fw = r['rmse'], r.get('rmse_framewise') or {}
-            fac = '/'.join(f'{v:.2f}' for v in r['factors']) if name != 'per_frame' else '-'
+            fac = _factors_text(r['factors']) if name != 'per_frame' else '-'
             L.append(f'| {e["name"]} | {name} | {_f(rm["hip"])} | {_f(rm["knee"])} | {_f(rm["shoulder"])} | '
                      f'{_f(rm["elbow"])}{" (swapped)" if r["swapped"] else ""} | '
                      f'{_f(fw.get("hip", math.nan))}/{_f(fw.get("knee", math.nan))} | {_f(r["iou"], ".3f")} | '
@@ -737,7 +751,7 @@ def write_markdown(report: dict, path: Path, *, machine: dict, command: str, arg
             for w in casia['walks']:
                 ref = w['rows'].get('keyframe')
                 for name, r in w['rows'].items():
-                    fac = '/'.join(f'{v:.2f}' for v in r['factors']) if name != 'per_frame' else '-'
+                    fac = _factors_text(r['factors']) if name != 'per_frame' else '-'
                     L.append(f'| {w["name"]} | {name} | {r["fitted"]}/{r["frames"]} | {_f(r["iou"], ".3f")} | '
                              f'{_f(r["cpu_ms"])} | {_f(r["cpu_ms"] / ref["cpu_ms"], ".2f") if ref else "n/a"} | '
                              f'{r["height_m"]:.2f} | {fac} |')

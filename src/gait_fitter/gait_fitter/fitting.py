@@ -120,7 +120,7 @@ RELEASES = ('immediate', 'next_key_frame', 'end')
 #: Overrides of the offline (whole-sequence) use, e.g. ``gait_bringup process``: every frame held to the end
 #: (at most 300), the factors searched once over all of it, no per-step search budget, key instants refined.
 OFFLINE_OVERRIDES = {'release': 'end', 'search_budget': 0, 'hold_max_frames': 300, 'window_frames': 300,
-                     'key_frame_time_range_s': 0.06, 'turn_confirm_steps': 2}
+                     'key_frame_time_range_s': 0.06, 'turn_confirm_steps': 2, 'arm_max_evals': 40}
 KAPPA_BLENDS = ('piecewise', 'linear')
 KAPPA_SOURCES = ('footprints', 'silhouette')
 
@@ -138,10 +138,17 @@ _GOLDEN = (math.sqrt(5.0) - 1.0) / 2.0
 class FitterConfig:
     """Parameters of :class:`GaitFitter` (validated on construction; ``ConfigError`` names the field)."""
 
+    #: 'keyframe' (the paper: the motion model tuned at key frames) or 'per_frame' (the baseline: a pose
+    #: search at every frame).
     mode: str = 'keyframe'
+    #: Half a gait cycle (s) assumed until the key frames or the masks give one.
     default_half_period_s: float = 0.55
+    #: At most this many frames wait to be released (for the first key frame, the next one, or the end);
+    #: beyond it the oldest go out (skipped ``no_gait_cycle`` before any key frame).
     hold_max_frames: int = 90
+    #: Standing height (m) of the body model until it is measured on the silhouette at a key frame.
     default_height_m: float = 1.70
+    #: A mask with fewer person pixels is skipped (``no_person``).
     min_person_px: int = 200
     #: Before two key frames (and no half period from upstream), estimate it from the masks' feet spread.
     estimate_half_period: bool = True
@@ -162,12 +169,20 @@ class FitterConfig:
     feet_row_percentile: float = 90.0
     #: Where the footprint point lies along the foot, 0 = heel .. 1 = toe (static points of the whole sole: 0.5).
     footprint_foot_fraction: float = 0.5
+    #: Search ranges of the knee, shoulder and elbow factors.
     knee_min: float = 0.5
     knee_max: float = 1.6
     shoulder_min: float = 0.0
     shoulder_max: float = 2.5
     elbow_min: float = 0.2
     elbow_max: float = 2.0
+    #: Also tune an offset of the shoulder curve, ``angle = shoulder_scale * curve + offset`` (not in the
+    #: paper: people carry their arms further forward or back than the normative curve, which a factor about
+    #: zero cannot follow; the silhouette then pulls the elbow factor off to put the forearm in place), within
+    #: [shoulder_offset_min_deg, shoulder_offset_max_deg]. It joins the shoulder and elbow factors' search.
+    tune_shoulder_offset: bool = True
+    shoulder_offset_min_deg: float = -20.0
+    shoulder_offset_max_deg: float = 20.0
     #: Initial factors (used until the first search).
     knee_init: float = 1.0
     shoulder_init: float = 1.0
@@ -180,6 +195,7 @@ class FitterConfig:
     #: measurement is biased by a few pixels). Not online: that search runs within the frame budget.
     tune_height: bool = True
     height_span: float = 0.08
+    #: Initial value and search range of the girth factor (``tune_width``).
     width_init: float = 1.0
     width_min: float = 0.8
     width_max: float = 1.6
@@ -195,8 +211,9 @@ class FitterConfig:
     search_tol: float = 0.02
     #: Shoulder + elbow search: 'nelder_mead' | 'coordinate' (golden per axis) | 'grid'.
     arm_search: str = 'nelder_mead'
-    #: Evaluation budget of the 2-D arm search.
-    arm_max_evals: int = 40
+    #: Evaluation budget of the arm search (2-D: shoulder and elbow factors; 3-D with the shoulder offset).
+    #: 30 live (each online refinement re-runs it); the offline overrides give the one whole-sequence search 40.
+    arm_max_evals: int = 30
     #: Half width of the bracket around the current factors for later (online) refinements; 0 = full range.
     refine_span: float = 0.35
     #: The bracket of each factor then narrows to 3x its last change, down to this.
@@ -329,6 +346,12 @@ class FitterConfig:
             bad('phase_search', 'must be in [0, 0.25]')
         if self.refine_span < 0:
             bad('refine_span', 'must be >= 0')
+        if not -90.0 <= self.shoulder_offset_min_deg <= 0.0:
+            bad('shoulder_offset_min_deg', 'must be in [-90, 0] deg')
+        if not 0.0 <= self.shoulder_offset_max_deg <= 90.0:
+            bad('shoulder_offset_max_deg', 'must be in [0, 90] deg')
+        if self.tune_shoulder_offset and not self.shoulder_offset_max_deg > self.shoulder_offset_min_deg:
+            bad('shoulder_offset_max_deg', f'must be > shoulder_offset_min_deg={self.shoulder_offset_min_deg}')
         if self.default_height_m > 3.0:
             bad('default_height_m', 'must be <= 3 m')
         for lo, hi, init in (('knee_min', 'knee_max', 'knee_init'), ('shoulder_min', 'shoulder_max', 'shoulder_init'),
@@ -405,6 +428,8 @@ class FitResult:
     prev_key_frame_index: int = -1
     next_key_frame_index: int = -1
     person_height_m: float = math.nan
+    #: Shoulder curve offset in use (rad).
+    shoulder_offset: float = math.nan
 
 
 # --------------------------------------------------------------------------------------------------
@@ -666,6 +691,7 @@ class GaitFitter:
         self._half_period = c.default_half_period_s
         self._cycle_half_period: float | None = None
         self._knee, self._shoulder, self._elbow = c.knee_init, c.shoulder_init, c.elbow_init
+        self._shoulder_off = 0.0  # rad
         self._searched = False
         self._kf_dirty = False
         self._kappa_tables: dict[tuple[float, float], np.ndarray] = {}
@@ -785,12 +811,18 @@ class GaitFitter:
             self._run_jobs(0)
             self._queue(2, self._factor_job(full=True))
             self._run_jobs(0)
-        return {'knee_scale': self._knee, 'shoulder_scale': self._shoulder, 'elbow_scale': self._elbow}
+        return {'knee_scale': self._knee, 'shoulder_scale': self._shoulder, 'elbow_scale': self._elbow,
+                'shoulder_offset': self._shoulder_off}
 
     @property
     def factors(self) -> tuple[float, float, float]:
         """Current (knee, shoulder, elbow) factors."""
         return self._knee, self._shoulder, self._elbow
+
+    @property
+    def shoulder_offset(self) -> float:
+        """Current shoulder curve offset (rad)."""
+        return self._shoulder_off
 
     @property
     def person_height_m(self) -> float:
@@ -1377,7 +1409,7 @@ class GaitFitter:
 
     def _kf_pose_angles(self, kf: _KeyFrame, kappa: float, knee: float) -> np.ndarray:
         return self.model.angles(kf.phase, hip_scale=kappa, knee_scale=knee, shoulder_scale=self._shoulder,
-                                 elbow_scale=self._elbow)
+                                 elbow_scale=self._elbow, shoulder_offset=self._shoulder_off)
 
     def _update_height(self) -> None:
         """Person height: median over the key frames of the mask height at the walking-line depth."""
@@ -1655,10 +1687,12 @@ class GaitFitter:
         return {'phase_abs': phase_abs, 'timing': timing, 'prev': prev_i, 'next': next_i, 'yaw': yaw,
                 'stance_side': stance_side, 'stance_xy': stance_xy, 'kappa_w': kappa_w}
 
-    def _pose_at(self, tm: dict, fr: _Frame, knee: float, shoulder: float, elbow: float) -> tuple[np.ndarray, float]:
+    def _pose_at(self, tm: dict, fr: _Frame, knee: float, shoulder: float, elbow: float,
+                 shoulder_offset: float | None = None) -> tuple[np.ndarray, float]:
         kappa = sum(w * self._kappa_of(k, knee) for k, w in tm['kappa_w'])
         a = self.model.angles(tm['phase_abs'] % 1.0, hip_scale=kappa, knee_scale=knee, shoulder_scale=shoulder,
-                              elbow_scale=elbow)
+                              elbow_scale=elbow,
+                              shoulder_offset=self._shoulder_off if shoulder_offset is None else shoulder_offset)
         b = self.body
         off = sole_offsets(a, b)
         yaw = tm['yaw']
@@ -1770,7 +1804,8 @@ class GaitFitter:
         self.stats['renders'] += 1
         q = self._full_rqi(fr, model)
         return FitResult(fr.index, fr.stamp, True, 'none', detail, tm['timing'], pose, model, q, tm['phase_abs'] % 1.0,
-                         kappa, self._knee, self._shoulder, self._elbow, tm['prev'], tm['next'], self._height)
+                         kappa, self._knee, self._shoulder, self._elbow, tm['prev'], tm['next'], self._height,
+                         self._shoulder_off)
 
     # -- factor search ---------------------------------------------------------------------------------
     def _search_frames(self) -> list[tuple[_Frame, dict]]:
@@ -1800,7 +1835,7 @@ class GaitFitter:
             if not frames:
                 return
             self.stats['searches'] += 1
-            width, knee, sh, el = self._width, self._knee, self._shoulder, self._elbow
+            width, knee, sh, el, off = self._width, self._knee, self._shoulder, self._elbow, self._shoulder_off
             if full or c.refine_span <= 0:
                 spans = None
             else:
@@ -1811,8 +1846,8 @@ class GaitFitter:
                     return lo, hi
                 return max(lo, v - scale * spans[name]), min(hi, v + scale * spans[name])
 
-            def ev(knee: float, sh: float, el: float, width: float):
-                poses = [(f, self._pose_at(tm, f, knee, sh, el)[0]) for f, tm in frames]
+            def ev(knee: float, sh: float, el: float, width: float, off: float = off):
+                poses = [(f, self._pose_at(tm, f, knee, sh, el, off)[0]) for f, tm in frames]
                 return (yield from self._mean_g(poses, width))
 
             def f_width(w: float):
@@ -1825,7 +1860,7 @@ class GaitFitter:
 
             def f_arm(x: np.ndarray):
                 self.stats['arm_evals'] += 1
-                return (yield from ev(knee, float(x[0]), float(x[1]), width))
+                return (yield from ev(knee, float(x[0]), float(x[1]), width, float(x[2]) if len(x) > 2 else off))
 
             if c.tune_height and c.height_span > 0 and full and c.release == 'end':
                 # Synchronous (no yield): the trial heights must not leak into frames fitted meanwhile.
@@ -1834,7 +1869,7 @@ class GaitFitter:
                 def f_height(sc: float) -> float:
                     self.stats['height_evals'] += 1
                     self._height_scale, self._height = sc, base * sc
-                    ps = [(f, self._pose_at(self._timing(f.stamp), f, knee, sh, el)[0]) for f, _ in frames]
+                    ps = [(f, self._pose_at(self._timing(f.stamp), f, knee, sh, el, off)[0]) for f, _ in frames]
                     return float(np.mean([self._search_q(f, pp, width) for f, pp in ps]))
 
                 q0 = f_height(scale0)
@@ -1850,34 +1885,45 @@ class GaitFitter:
                                              f_knee)
             lo = np.array([c.shoulder_min, c.elbow_min])
             hi = np.array([c.shoulder_max, c.elbow_max])
+            cur = np.array([sh, el])
+            if c.tune_shoulder_offset:
+                lo = np.r_[lo, math.radians(c.shoulder_offset_min_deg)]
+                hi = np.r_[hi, math.radians(c.shoulder_offset_max_deg)]
+                cur = np.r_[cur, off]
             if spans is not None:
-                lo = np.maximum(lo, np.array([sh - spans['shoulder'], el - spans['elbow']]))
-                hi = np.minimum(hi, np.array([sh + spans['shoulder'], el + spans['elbow']]))
-            x0 = np.clip(np.array([sh, el]), lo, hi)
+                sp = np.array([spans['shoulder'], spans['elbow'], spans.get('shoulder_offset', math.inf)][:len(cur)])
+                lo, hi = np.maximum(lo, cur - sp), np.minimum(hi, cur + sp)
+            x0 = np.clip(cur, lo, hi)
             if c.arm_search == 'nelder_mead':
                 x, _, _ = yield from _drive_g(nelder_mead_ask(x0, 0.25 * (hi - lo), lo, hi, max_evals=c.arm_max_evals,
                                                               xtol=c.search_tol), f_arm)
             elif c.arm_search == 'coordinate':
                 x = x0.copy()
                 for _ in range(2):
-                    x[0], _, _ = yield from _drive_g(golden_ask(lo[0], hi[0], c.search_tol),
-                                                     lambda s, x=x: f_arm(np.array([s, x[1]])))
-                    x[1], _, _ = yield from _drive_g(golden_ask(lo[1], hi[1], c.search_tol),
-                                                     lambda e, x=x: f_arm(np.array([x[0], e])))
+                    for i in range(len(x)):
+                        def f_i(v, x=x, i=i):
+                            xi = x.copy()
+                            xi[i] = v
+                            return f_arm(xi)
+                        x[i], _, _ = yield from _drive_g(golden_ask(lo[i], hi[i], c.search_tol), f_i)
             else:
-                n = max(2, int(math.sqrt(c.arm_max_evals)))
+                n = max(2, int(round(c.arm_max_evals ** (1.0 / len(x0)))))
                 best = (x0, -1.0)
-                for s_ in np.linspace(lo[0], hi[0], n):
-                    for e_ in np.linspace(lo[1], hi[1], n):
-                        v = yield from f_arm(np.array([s_, e_]))
-                        if v > best[1]:
-                            best = (np.array([s_, e_]), v)
+                axes = [np.linspace(a, b, n) for a, b in zip(lo, hi, strict=True)]
+                for g in np.stack(np.meshgrid(*axes), -1).reshape(-1, len(x0)):
+                    v = yield from f_arm(g)
+                    if v > best[1]:
+                        best = (g, v)
                 x = best[0]
-            new = {'width': width, 'knee': knee, 'shoulder': float(x[0]), 'elbow': float(x[1])}
-            old = {'width': self._width, 'knee': self._knee, 'shoulder': self._shoulder, 'elbow': self._elbow}
+            new = {'width': width, 'knee': knee, 'shoulder': float(x[0]), 'elbow': float(x[1]),
+                   'shoulder_offset': float(x[2]) if len(x) > 2 else off}
+            old = {'width': self._width, 'knee': self._knee, 'shoulder': self._shoulder, 'elbow': self._elbow,
+                   'shoulder_offset': self._shoulder_off}
+            # (The offset's span is in rad, 0.35 rad = 20 deg, at least refine_span_min = 6 deg.)
             self._spans = {k: c.refine_span if first else
                            min(c.refine_span, max(c.refine_span_min, 3.0 * abs(new[k] - old[k]))) for k in new}
             self._width, self._knee, self._shoulder, self._elbow = width, knee, new['shoulder'], new['elbow']
+            self._shoulder_off = new['shoulder_offset']
             self._searched = True
             if first:
                 self._refine_times(redo=True)

@@ -132,7 +132,8 @@ class MotionModel:
         return _basis(phase, self.harmonics) @ self.coefficients[CURVE_NAMES.index(name)]
 
     def angles(self, phase: np.ndarray, *, hip_scale: float | np.ndarray = 1.0, knee_scale: float | np.ndarray = 1.0,
-               shoulder_scale: float | np.ndarray = 1.0, elbow_scale: float | np.ndarray = 1.0) -> np.ndarray:
+               shoulder_scale: float | np.ndarray = 1.0, elbow_scale: float | np.ndarray = 1.0,
+               shoulder_offset: float | np.ndarray = 0.0) -> np.ndarray:
         """The 8 limb angles at ``phase``.
 
         Parameters
@@ -141,6 +142,9 @@ class MotionModel:
             Gait phase (cycles; 0 = right heel strike).
         hip_scale, knee_scale, shoulder_scale, elbow_scale : float or (N,) array
             Factors about zero (``angle = scale * curve``); ``hip_scale`` is the paper's kappa.
+        shoulder_offset : float or (N,) array
+            Added to both shoulder angles after scaling (rad; not in the paper: people carry their arms
+            further forward or back than the normative curve, which a factor about zero cannot follow).
 
         Returns
         -------
@@ -159,6 +163,10 @@ class MotionModel:
         for j in range(4):
             out[..., 2 * j] = scales[j] * left[..., j]
             out[..., 2 * j + 1] = scales[j] * right[..., j]
+        off = np.asarray(shoulder_offset, dtype=float)
+        if np.any(off != 0.0):
+            out[..., 4] += off
+            out[..., 5] += off
         return out
 
     def table(self, n: int = 1000) -> np.ndarray:

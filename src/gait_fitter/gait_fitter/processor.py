@@ -210,7 +210,8 @@ class FitterProcessor:
         m.reason = r.reason
         m.detail = r.detail
         m.timing = r.timing
-        for name in ('rqi', 'phase', 'kappa', 'knee_scale', 'shoulder_scale', 'elbow_scale', 'person_height_m'):
+        for name in ('rqi', 'phase', 'kappa', 'knee_scale', 'shoulder_scale', 'elbow_scale', 'person_height_m',
+                     'shoulder_offset'):
             v = getattr(r, name)
             setattr(m, name, float(v) if v is not None else math.nan)
         m.prev_key_frame_index = int(r.prev_key_frame_index)

@@ -130,8 +130,8 @@ def _positive(name: str, v: float) -> float:
 def synthesize_walk(*, n_frames: int, fps: float = 25.0, height_m: float = 1.75,
                     cadence_steps_per_min: float | None = None, half_period_s: float | None = None,
                     kappa: float = 1.0, knee_scale: float = 1.0, shoulder_scale: float = 1.0,
-                    elbow_scale: float = 1.0, direction: int = 1, start_x_m: float | None = None,
-                    depth_y_m: float = 4.0, start_phase: float = 0.0, ground_contact: str = 'lowest',
+                    elbow_scale: float = 1.0, shoulder_offset_deg: float = 0.0, direction: int = 1,
+                    start_x_m: float | None = None, depth_y_m: float = 4.0, start_phase: float = 0.0, ground_contact: str = 'lowest',
                     motion: MotionModel | None = None, body: BodyShape | None = None) -> SyntheticWalk:
     """Synthesise a lateral walk along the ground x axis with known joint angles.
 
@@ -148,6 +148,8 @@ def synthesize_walk(*, n_frames: int, fps: float = 25.0, height_m: float = 1.75,
         :data:`DEFAULT_CADENCE`.
     kappa, knee_scale, shoulder_scale, elbow_scale : float
         Scales of the motion curves (about zero; see :mod:`gait_fitter.motion`).
+    shoulder_offset_deg : float
+        Added to both shoulder angles after scaling (degrees; + = arms carried further forward).
     direction : {1, -1}
         +1 walks toward +x (image right, yaw 0), -1 toward -x (yaw pi).
     start_x_m : float, optional
@@ -187,13 +189,14 @@ def synthesize_walk(*, n_frames: int, fps: float = 25.0, height_m: float = 1.75,
         half_period_s = 60.0 / cadence
     half = _positive('half_period_s', half_period_s)
     for name, v in (('kappa', kappa), ('knee_scale', knee_scale), ('shoulder_scale', shoulder_scale),
-                    ('elbow_scale', elbow_scale)):
+                    ('elbow_scale', elbow_scale), ('shoulder_offset_deg', shoulder_offset_deg)):
         if not math.isfinite(v):
             msg = f'{name} must be finite, got {v}'
             raise ValueError(msg)
     motion = motion or MotionModel.default()
     body = body or BodyShape.from_height(height_m)
-    scales = dict(hip_scale=kappa, knee_scale=knee_scale, shoulder_scale=shoulder_scale, elbow_scale=elbow_scale)
+    scales = dict(hip_scale=kappa, knee_scale=knee_scale, shoulder_scale=shoulder_scale, elbow_scale=elbow_scale,
+                  shoulder_offset=math.radians(shoulder_offset_deg))
     yaw = 0.0 if direction == 1 else math.pi
     fwd = np.array([math.cos(yaw), math.sin(yaw)])
     left = np.array([-fwd[1], fwd[0]])
@@ -249,7 +252,7 @@ def synthesize_walk(*, n_frames: int, fps: float = 25.0, height_m: float = 1.75,
                          key_frame_indices=kidx, key_frame_phases=kp, key_frame_sides=ksides,
                          stance_side=stance, footprints=tuple(prints), body=body, motion=motion,
                          scales={'kappa': kappa, 'knee_scale': knee_scale, 'shoulder_scale': shoulder_scale,
-                                 'elbow_scale': elbow_scale},
+                                 'elbow_scale': elbow_scale, 'shoulder_offset_deg': shoulder_offset_deg},
                          direction=direction)
 
 

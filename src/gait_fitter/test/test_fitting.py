@@ -94,7 +94,8 @@ def _iou(res, masks):
     ('knee_max', 0.1), ('arm_search', 'random'), ('first_key_frame_phase', 0.25), ('search_subsample', 0),
     ('default_height_m', math.nan), ('kappa_blend', 'cubic'), ('footprint_foot_fraction', 1.5),
     ('leg_assignment', 'left'), ('width_min', 2.0), ('phase_search', 0.5), ('position_search_m', -0.1),
-    ('search_budget', -1), ('rqi_downsample', -1), ('rqi_samples', (1, 3)),
+    ('search_budget', -1), ('rqi_downsample', -1), ('rqi_samples', (1, 3)), ('shoulder_offset_min_deg', 5.0),
+    ('shoulder_offset_max_deg', 120.0),
 ])
 def test_config_rejects_bad_values_naming_the_field(field, value):
     with pytest.raises(ConfigError, match=field):
@@ -572,3 +573,25 @@ def test_a_turn_is_detected_a_step_after_it_online():
         means[(k, m)] = (fitter.turns, float(np.mean(_iou(res, masks))))
     assert means[(1, 0.15)][0] == 2 and means[(1, 0.0)][0] == 0
     assert means[(1, 0.15)][1] > max(means[(2, 0.15)][1], means[(1, 0.0)][1]) + 0.05, means
+
+
+def test_shoulder_offset_recovered_and_it_frees_the_elbow():
+    """Arms carried 12 deg further forward than the normative curve: with the offset in the arm search the fit
+    finds it and the elbow factor stays near the truth; without it, the shoulders miss by about the offset."""
+    walk, masks = _walk(n_frames=60, shoulder_offset_deg=12.0, elbow_scale=0.8)
+    runs = {}
+    for tune in (True, False):
+        fitter = GaitFitter(_config(walk, release='end', search_budget=0, hold_for_first_search=False,
+                                    arm_max_evals=40, tune_shoulder_offset=tune), CAM)
+        res = _run(fitter, _inputs(walk, masks))
+        P = np.array([r.pose for r in res if r.fitted])
+        G = walk.poses[[r.frame_index for r in res if r.fitted]]
+        runs[tune] = (fitter, np.degrees(np.sqrt(np.mean((P - G)[:, 8:10] ** 2))), res)
+    fitter, sh_rmse, res = runs[True]
+    assert math.degrees(fitter.shoulder_offset) == pytest.approx(12.0, abs=4.0)
+    assert res[-1].shoulder_offset == pytest.approx(fitter.shoulder_offset)
+    assert fitter.factors[2] == pytest.approx(0.8, abs=0.25)
+    assert sh_rmse < 4.0
+    fitter0, sh_rmse0, _ = runs[False]
+    assert fitter0.shoulder_offset == 0.0
+    assert sh_rmse0 > sh_rmse + 3.0, (sh_rmse0, sh_rmse)

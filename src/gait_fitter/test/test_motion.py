@@ -106,6 +106,15 @@ def test_scaling_is_about_zero():
     np.testing.assert_allclose(MODEL.angles(p, hip_scale=k)[:, 1], k * base[:, 1])
 
 
+def test_shoulder_offset_shifts_both_shoulders_only():
+    p = np.linspace(0, 1, 21)
+    base = MODEL.angles(p, shoulder_scale=1.2)
+    s = MODEL.angles(p, shoulder_scale=1.2, shoulder_offset=0.15)
+    np.testing.assert_allclose(s[:, 4:6], base[:, 4:6] + 0.15)
+    np.testing.assert_allclose(np.delete(s, [4, 5], axis=1), np.delete(base, [4, 5], axis=1))
+    assert MODEL.angles(0.3, shoulder_offset=-0.1)[4] == pytest.approx(MODEL.angles(0.3)[4] - 0.1)
+
+
 def test_angles_shapes():
     assert MODEL.angles(0.3).shape == (8,)
     assert MODEL.angles(np.zeros(4)).shape == (4, 8)

@@ -38,3 +38,4 @@ float64 elbow_scale             # elbow curve scale factor
 int64 prev_key_frame_index      # key frame before this frame, -1 if none
 int64 next_key_frame_index      # key frame after this frame, -1 if none (not yet known)
 float64 person_height_m         # estimated standing height used for the body model (m)
+float64 shoulder_offset         # offset added to the scaled shoulder curve (rad; + = arms further forward)
