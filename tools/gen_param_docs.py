@@ -36,8 +36,41 @@ def _field_docs(cls) -> dict[str, str]:
     return out
 
 
+def _comment_docs(cls) -> dict[str, str]:
+    """Descriptions from ``#:`` comment lines right above a field in the class source (Sphinx attribute docs).
+
+    A comment above a field followed by fields without one (``knee_min``, ``knee_max``, ...) describes
+    that whole group; the fields after the first show "(see above)".
+    """
+    try:
+        src = inspect.getsource(cls)
+    except (OSError, TypeError):
+        return {}
+    out: dict[str, str] = {}
+    pending: list[str] = []
+    grouped = False
+    for line in src.splitlines():
+        s = line.strip()
+        if s.startswith('#:'):
+            pending.append(s[2:].strip())
+            continue
+        m = re.match(r'^(\w+)\s*:\s*[^=]+=', s)
+        if m and line.startswith('    ') and not line.startswith('     '):
+            if pending:
+                out[m.group(1)] = ' '.join(pending)
+                grouped = True
+            elif grouped:
+                out[m.group(1)] = '(see above)'
+            pending = []
+        elif not s:
+            pending, grouped = [], False
+        elif not s.startswith('#'):
+            pending = []
+    return out
+
+
 def _table(cls, prefix: str = '') -> list[str]:
-    docs = _field_docs(cls)
+    docs = {**_comment_docs(cls), **{k: v for k, v in _field_docs(cls).items() if v}}
     rows = ['| parameter | default | meaning |', '|---|---|---|']
     for f in dataclasses.fields(cls):
         if not f.init:
