@@ -944,8 +944,13 @@ def plot_data(inputs, offline, analyses, mpa, live, plan) -> dict:
     return _clean(data)
 
 
-def overlay_strip(inputs, offline, analyses, path: Path, n_tiles: int = 6) -> bool:
-    """Rows of frames (one row per sequence) with the fitted model's silhouette over them."""
+#: Overlay rows written under docs/ (the project's own renders) and only under the work folder (frames of the
+#: licensed datasets, CASIA-B: research use; DAVIS: CC BY-NC, which must not be committed).
+OVERLAY_OWN, OVERLAY_DATA = ('bundled',), ('casia', 'davis')
+
+
+def overlay_strip(inputs, offline, analyses, path: Path, n_tiles: int = 6, seqs=OVERLAY_OWN) -> bool:
+    """Rows of frames (one row per sequence in ``seqs``) with the fitted model's silhouette over them."""
     import cv2
     from rclpy.serialization import deserialize_message
 
@@ -953,7 +958,7 @@ def overlay_strip(inputs, offline, analyses, path: Path, n_tiles: int = 6) -> bo
     from gait_common.msgconv import image_msg_to_array, mask_msg_to_bool
 
     rows = []
-    for n in ('bundled', 'casia', 'davis'):
+    for n in seqs:
         a = analyses.get(f'{n}:keyframe')
         if a is None or not a['poses']:
             continue
@@ -1125,7 +1130,10 @@ def write_report(path: Path, *, plan, machine, log, inputs, skipped, offline, an
         'latency_hist.png': 'Latency from image publication to JointState receipt, chain vs relays.',
         'latency_timeline.png': 'The same latencies against the frame index: where the backlog builds and drains.',
         'scaling.png': 'CPU per frame by stage against sequence length and against image size.',
-        'overlay_strip.png': 'The fitted model (green) over the frames, input silhouette outline in red.',
+        'overlay_strip.png': 'The fitted model (green) over the frames of the bundled bag, input silhouette outline '
+                             'in red. The same strip on the CASIA-B and DAVIS frames is written to '
+                             '`overlay_strip_data.png` in the work folder (`out/bench/` by default) only: their '
+                             'licences do not allow committing their frames.',
     }
     shown = list(plots) + (['overlay_strip.png'] if overlay_ok else [])
     for p in shown:
@@ -1536,6 +1544,9 @@ def main(argv=None) -> int:
     if plot_note:
         log(plot_note)
     overlay_ok = overlay_strip(inputs, offline, analyses, bench_dir / 'overlay_strip.png')
+    data_overlay = work / 'overlay_strip_data.png'
+    if overlay_strip(inputs, offline, analyses, data_overlay, seqs=OVERLAY_DATA):
+        log(f'overlays on the CASIA-B / DAVIS frames (not for committing): {data_overlay}')
     log(f'plots: {", ".join(plots + (["overlay_strip.png"] if overlay_ok else []))}')
     log.section('')
     report = out_dir / 'benchmarks.md'
