@@ -970,9 +970,18 @@ class GaitFitter:
             return self._rqi(fr, pose, width), 0.0
         R = int(math.ceil(range_m * abs(ppm)))
         mh, mw = m.shape
-        win = np.zeros((mh, mw + 2 * R), np.float32)
-        # the silhouette's window: rows by .. by + mh, columns bx - R .. bx + mw + R (search pixels)
-        wx0, wy0 = bx - R, by
+        # The window also reaches the slide that puts the model's centroid on the silhouette's: a camera that
+        # pans to follow the walker moves the person away from the open-loop placement by more than range_m
+        # over a few seconds (DAVIS lucia), and there the best slide is beyond +-range_m of it.
+        g = 0.0
+        if st['s_area'] > 0:
+            cols = np.count_nonzero(m, axis=0)
+            g = st['cx'] / self.rqi_factor - (bx + float(np.dot(cols, np.arange(mw) + 0.5)) / max(1, int(cols.sum())))
+        g = int(round(g)) if math.isfinite(g) else 0
+        Lp, Rp = R + max(0, -g), R + max(0, g)
+        win = np.zeros((mh, mw + Lp + Rp), np.float32)
+        # the silhouette's window: rows by .. by + mh, columns bx - Lp .. bx + mw + Rp (search pixels)
+        wx0, wy0 = bx - Lp, by
         ox0, oy0 = max(wx0, sx), max(wy0, sy)
         ox1, oy1 = min(wx0 + win.shape[1], sx + sc.shape[1]), min(wy0 + mh, sy + sc.shape[0])
         if ox1 > ox0 and oy1 > oy0:
@@ -981,7 +990,7 @@ class GaitFitter:
         # the model's area inside the image at each shift (a model slid out of the image loses those pixels)
         W = r.shape[1]
         csum = np.concatenate([[0.0], np.cumsum(np.count_nonzero(m, axis=0))])
-        left = bx - R + np.arange(inter.size)  # image column of the model's first column at each shift
+        left = bx - Lp + np.arange(inter.size)  # image column of the model's first column at each shift
         lo_c = np.clip(-left, 0, mw)
         hi_c = np.clip(W - left, 0, mw)
         vis = csum[np.maximum(hi_c, lo_c)] - csum[lo_c]
@@ -1001,7 +1010,7 @@ class GaitFitter:
             den = a - 2 * b + c_
             sub = 0.5 * (a - c_) / den if den < 0 else 0.0
         iou = best
-        return float(iou), float((k + sub - R) / ppm)
+        return float(iou), float((k + sub - Lp) / ppm)
 
     # -- cycle bookkeeping ---------------------------------------------------------------------------
     def _update_cycle(self, cycle: CycleInfo) -> None:

@@ -423,6 +423,23 @@ def test_template_alignment_recovers_a_known_slide(slide_m):
     assert q >= fitter._rqi(fr, pose) - 1e-9
 
 
+@pytest.mark.parametrize('slide_m', [-1.5, 1.2])
+def test_template_alignment_reaches_a_silhouette_beyond_its_range(slide_m):
+    """A panning camera moves the person further from the open-loop placement than +-range: the window
+    also covers the slide that puts the model's centroid on the silhouette's, so the slide is still found."""
+    walk, _ = _walk()
+    pose = walk.poses[20].copy()
+    r = SilhouetteRenderer(walk.body, CAM)
+    moved = pose.copy()
+    moved[:2] += slide_m * np.array([math.cos(pose[3]), math.sin(pose[3])])
+    fitter = _aligner(walk, tune_width=False)
+    fr = fitter._admit(FitInput(0, 0, r.render(moved), CycleInfo((), (), None)))
+    q, d = fitter._align(fr, pose, 0.6)
+    px_per_m = CAM.K[0, 0] / 5.0 / fitter.rqi_factor
+    assert d == pytest.approx(slide_m, abs=1.0 / px_per_m)
+    assert q > 0.65  # the slid template differs from the render at the far slide (perspective)
+
+
 def test_template_alignment_slides_a_cut_person_out_of_the_image():
     """A walker half out of the image: the model pixels outside it do not count, so the best slide puts the
     model where the person is (partly outside), not wholly inside the image."""
@@ -572,7 +589,9 @@ def test_a_turn_is_detected_a_step_after_it_online():
         assert [r.frame_index for r in res] == list(range(walk.n_frames))
         means[(k, m)] = (fitter.turns, float(np.mean(_iou(res, masks))))
     assert means[(1, 0.15)][0] == 2 and means[(1, 0.0)][0] == 0
-    assert means[(1, 0.15)][1] > max(means[(2, 0.15)][1], means[(1, 0.0)][1]) + 0.05, means
+    # (Margin 0.03: since the slide window reaches the silhouette's centroid, the alignment recovers part of a
+    # missed turn by itself; measured 0.761 vs 0.711 (two steps) and 0.721 (no turn handling).)
+    assert means[(1, 0.15)][1] > max(means[(2, 0.15)][1], means[(1, 0.0)][1]) + 0.03, means
 
 
 def test_shoulder_offset_recovered_and_it_frees_the_elbow():
