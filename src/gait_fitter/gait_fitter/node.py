@@ -10,6 +10,7 @@ from std_msgs.msg import String
 from visualization_msgs.msg import MarkerArray
 
 from gait_common import names
+from gait_common.msgconv import stamp_to_ns
 from gait_common.node_util import (
     QOS_LATCHED,
     QOS_STREAM,
@@ -57,8 +58,7 @@ class FitterNode(Node):
                                    alive=self.context.ok)
         self.create_subscription(GaitCycle, names.TOPIC_CYCLE, lambda m: self.worker.submit('cycle', m, sheddable=True),
                                  QOS_STREAM)
-        self.create_subscription(Image, names.TOPIC_MASK, lambda m: self.worker.submit('mask', m, droppable=True),
-                                 input_qos(p['input_qos']),
+        self.create_subscription(Image, names.TOPIC_MASK, self._on_mask, input_qos(p['input_qos']),
                                  event_callbacks=qos_warning_callbacks(self, names.TOPIC_MASK))
         self.create_subscription(CameraInfo, names.TOPIC_CAMERA_INFO,
                                  lambda m: self.worker.submit('info', m, droppable=True), input_qos(p['input_qos']))
@@ -67,6 +67,10 @@ class FitterNode(Node):
         self.diag = Diagnostics(self, 'gait_fitter', self._diag_values)
         self._resets = 0
         self._idle_flushed = False
+
+    def _on_mask(self, msg) -> None:
+        if not self.worker.submit('mask', msg, droppable=True):  # refused at the queue cap: say so in its status
+            self.processor.note_dropped_mask(stamp_to_ns(msg.header.stamp))
 
     def _reconfigure(self, config: FitterConfig) -> None:
         self.worker.submit('config', config)

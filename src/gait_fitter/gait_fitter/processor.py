@@ -6,6 +6,8 @@ No rclpy graph: the live node and the offline pipeline drive this same object.
 from __future__ import annotations
 
 import math
+import threading
+from collections import OrderedDict
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -92,6 +94,9 @@ class FitterProcessor:
         self.counters = FitterCounters()
         self._headers: dict[int, object] = {}
         self.last_reset_reason = ''
+        #: Stamps of masks the node dropped at its queue cap (bounded; written by the subscription thread).
+        self._dropped_masks: OrderedDict[int, None] = OrderedDict()
+        self._dropped_lock = threading.Lock()
 
     def on_camera_info(self, msg) -> None:
         key = (tuple(float(v) for v in msg.k), int(msg.width), int(msg.height))
@@ -122,6 +127,21 @@ class FitterProcessor:
         out.extend(self._convert(self._release(self.sync.add_primary(stamp, msg))))
         return out
 
+    def note_dropped_mask(self, stamp_ns: int) -> None:
+        """The node dropped the mask with this stamp (input queue at its cap, overload): its frame then comes
+        out ``shed`` with that reason, not ``no_mask``. Thread-safe; the last 1000 stamps are remembered."""
+        with self._dropped_lock:
+            self._dropped_masks[int(stamp_ns)] = None
+            while len(self._dropped_masks) > 1000:
+                self._dropped_masks.popitem(last=False)
+
+    def _mask_was_dropped(self, stamp_ns: int) -> bool:
+        with self._dropped_lock:
+            if int(stamp_ns) not in self._dropped_masks:
+                return False
+            del self._dropped_masks[int(stamp_ns)]
+            return True
+
     def on_mask(self, msg) -> FitterOutputs:
         return self._convert(self._release(self.sync.add_mask(stamp_to_ns(msg.header.stamp), msg)))
 
@@ -141,7 +161,10 @@ class FitterProcessor:
             status, detail = cycle.status, cycle.detail
             mask = None
             if status == 'ok':
-                if mask_msg is None:
+                if mask_msg is None and self._mask_was_dropped(stamp):
+                    status, detail = 'shed', ('dropped under overload: its mask was refused at the fitter\'s '
+                                              'input queue cap')
+                elif mask_msg is None:
                     status, detail = 'no_mask', 'no mask with this stamp arrived within the sync window'
                 else:
                     try:
