@@ -79,10 +79,14 @@ class Plan:
     live_frames: int
     per_frame: tuple[str, ...]
     live_offline: bool
+    #: Rounds of the offline runs and the MediaPipe pass, interleaved (offline, MediaPipe, offline, ...); each
+    #: figure is that of its least-disturbed round (lowest CPU; MediaPipe: highest fps). The shared host's
+    #: speed drifts by up to 1.5x within minutes, so one round can favour either side of a ratio.
+    rounds: int = 1
 
 
-FULL = Plan(False, None, (1, 4, 16), ((640, 480), (1280, 720)), 150, ('bundled', 'casia', 'davis'), True)
-QUICK = Plan(True, 40, (1, 3), ((1280, 720),), 60, ('bundled',), False)
+FULL = Plan(False, None, (1, 4, 16), ((640, 480), (1280, 720)), 150, ('bundled', 'casia', 'davis'), True, 2)
+QUICK = Plan(True, 40, (1, 3), ((1280, 720),), 60, ('bundled',), False, 1)
 
 
 class Log:
@@ -696,7 +700,8 @@ def bench_python() -> Path:
     return ROOT / '.bench-venv' / 'bin' / 'python'
 
 
-def run_mediapipe(work: Path, inputs: dict[str, Input], log: Log) -> tuple[dict | None, str]:
+def run_mediapipe(work: Path, inputs: dict[str, Input], log: Log, *, tag: str = '',
+                  export: bool = True) -> tuple[dict | None, str]:
     py = bench_python()
     if not py.exists():
         return None, f'{py} not found: `make bench` creates it (tools/bench.mk); MediaPipe skipped'
@@ -704,22 +709,52 @@ def run_mediapipe(work: Path, inputs: dict[str, Input], log: Log) -> tuple[dict 
     for inp in inputs.values():
         if inp.mediapipe:
             d = work / 'frames' / inp.name
-            export_frames(inp.bag, d)
+            if export or not d.is_dir():
+                export_frames(inp.bag, d)
             args.append(f'{inp.name}={d}')
-    log(f'frames exported for MediaPipe: {", ".join(a.split("=")[0] for a in args)}')
-    out = work / 'mediapipe.json'
+    if export:
+        log(f'frames exported for MediaPipe: {", ".join(a.split("=")[0] for a in args)}')
+    out = work / f'mediapipe{tag}.json'
     env = {k: v for k, v in os.environ.items() if not k.startswith(('PYTHON', 'LD_LIBRARY', 'AMENT', 'VIRTUAL_ENV'))}
     env['GLOG_minloglevel'] = '2'
     env['TF_CPP_MIN_LOG_LEVEL'] = '2'
     proc = subprocess.run([str(py), str(ROOT / 'tools' / 'bench_mediapipe.py'), '--out', str(out), *args],
                           capture_output=True, text=True, env=env)
-    (work / 'mediapipe.log').write_text(proc.stdout + proc.stderr)
+    (work / f'mediapipe{tag}.log').write_text(proc.stdout + proc.stderr)
     if proc.returncode != 0:
         return None, f'bench_mediapipe.py failed (exit {proc.returncode}): {proc.stderr.strip()[-600:]}'
     data = json.loads(out.read_text())
     for s in data['sequences']:
         log(f'mediapipe {s["name"]}: {f1(s.get("fps"))} fps, person in {s.get("detected", 0)}/{s["n_frames"]} frames')
     return data, ''
+
+
+def best_round(runs: list[dict]) -> dict:
+    """The least-disturbed of the rounds of one offline run (lowest total CPU), with every round's CPU ms/frame
+    and fps in ``rounds_cpu_ms`` / ``rounds_fps`` (the outputs are the same: the pipeline is deterministic)."""
+    ok = [r for r in runs if _ok(r)]
+    if not ok:
+        return runs[0]
+    best = dict(min(ok, key=lambda r: r['cpu_total_s']))
+    best['rounds_cpu_ms'] = [r['cpu_ms_per_frame'] for r in ok]
+    best['rounds_fps'] = [r['fps'] for r in ok]
+    return best
+
+
+def merge_mediapipe(passes: list[dict]) -> dict | None:
+    """Per sequence, the MediaPipe pass with the highest fps (``fps_rounds``: every pass's fps)."""
+    if not passes:
+        return None
+    out = dict(passes[0])
+    seqs = []
+    for i, seq in enumerate(passes[0]['sequences']):
+        same = [p['sequences'][i] for p in passes if i < len(p['sequences'])
+                and p['sequences'][i]['name'] == seq['name'] and p['sequences'][i].get('fps')]
+        best = dict(max(same, key=lambda q: q['fps'])) if same else dict(seq)
+        best['fps_rounds'] = [q['fps'] for q in same]
+        seqs.append(best)
+    out['sequences'] = seqs
+    return out
 
 
 def analyse_mediapipe(mp: dict, inputs: dict[str, Input], analyses: dict[str, dict], gt_cache: dict) -> dict:
@@ -1140,6 +1175,25 @@ def write_report(path: Path, *, plan, machine, log, inputs, skipped, offline, an
         L += [f'![{p}](bench/{p})', '', captions.get(p, p), '']
     if plot_note:
         L += [f'- {plot_note}', '']
+    # -- rounds
+    if plan.rounds > 1:
+        L += ['## Rounds', '',
+              f'The offline runs and the MediaPipe pass ran {plan.rounds} times, interleaved (offline, MediaPipe, '
+              'offline, MediaPipe). The tables above use each run\'s least-disturbed round: the lowest CPU for '
+              '`process`, the highest fps for MediaPipe. This table shows how far the rounds differed on this '
+              'shared machine.', '']
+        rows = []
+        for key, o in offline.items():
+            if _ok(o) and o.get('rounds_cpu_ms'):
+                rows.append([key, ' / '.join(f1(v) for v in o['rounds_cpu_ms']),
+                             ' / '.join(f1(v, 2) for v in o['rounds_fps']),
+                             f1(max(o['rounds_cpu_ms']) / min(o['rounds_cpu_ms']), 2) + 'x'])
+        for seq in (mp or {}).get('sequences', []):
+            fr = seq.get('fps_rounds') or []
+            if fr:
+                rows.append([f'MediaPipe {seq["name"]}', '-', ' / '.join(f1(v, 1) for v in fr),
+                             f1(max(fr) / min(fr), 2) + 'x'])
+        L += table(['run', 'CPU ms/frame per round', 'fps per round', 'spread (max/min)'], rows)
     # -- how
     L += ['## How it was measured', '',
           '- **Offline**: `gait_bringup.process.process_bag` in a fresh Python process per run '
@@ -1505,17 +1559,30 @@ def main(argv=None) -> int:
     log.section('inputs')
     inputs, skipped = prepare_inputs(plan, work, data, log)
 
-    log.section('offline')
-    offline: dict[str, dict] = {}
     order = ['bundled', 'casia', 'davis'] + [n for n in inputs if n.startswith(('walk_', 'bundled_'))]
     if plan.live_offline:
         order.append('live720')
-    for n in order:
-        if n in inputs:
-            offline[f'{n}:keyframe'] = run_offline(work, f'{n}_keyframe', inputs[n], 'keyframe', log)
-    for n in plan.per_frame:
-        if n in inputs:
-            offline[f'{n}:per_frame'] = run_offline(work, f'{n}_per_frame', inputs[n], 'per_frame', log)
+    trials: dict[str, list[dict]] = {}
+    passes, mp_note = [], ''
+    for r in range(plan.rounds):
+        sfx = '' if r == 0 else f'_r{r + 1}'
+        log.section('offline' if plan.rounds == 1 else f'offline, round {r + 1} of {plan.rounds}')
+        for n in order:
+            if n in inputs:
+                trials.setdefault(f'{n}:keyframe', []).append(
+                    run_offline(work, f'{n}_keyframe{sfx}', inputs[n], 'keyframe', log))
+        for n in plan.per_frame:
+            if n in inputs:
+                trials.setdefault(f'{n}:per_frame', []).append(
+                    run_offline(work, f'{n}_per_frame{sfx}', inputs[n], 'per_frame', log))
+        log.section('mediapipe' if plan.rounds == 1 else f'mediapipe, round {r + 1} of {plan.rounds}')
+        mp_r, note = run_mediapipe(work, inputs, log, tag=sfx, export=r == 0)
+        if mp_r is None:
+            mp_note = mp_note or note
+            log(note)
+        else:
+            passes.append(mp_r)
+    offline = {k: best_round(v) for k, v in trials.items()}
     gt_cache: dict = {}
     analyses: dict[str, dict] = {}
     for key, o in offline.items():
@@ -1524,10 +1591,7 @@ def main(argv=None) -> int:
     analyses['_gt'] = {n: g['poses'] for n, g in gt_cache.items()}
     analyses['_gt_kf'] = {n: g['key_frames'] for n, g in gt_cache.items()}
 
-    log.section('mediapipe')
-    mp, mp_note = run_mediapipe(work, inputs, log)
-    if mp is None:
-        log(mp_note)
+    mp = merge_mediapipe(passes)
     mpa = analyse_mediapipe(mp, inputs, analyses, gt_cache) if mp else {}
 
     log.section('live')
