@@ -120,7 +120,8 @@ RELEASES = ('immediate', 'next_key_frame', 'end')
 #: Overrides of the offline (whole-sequence) use, e.g. ``gait_bringup process``: every frame held to the end
 #: (at most 300), the factors searched once over all of it, no per-step search budget, key instants refined.
 OFFLINE_OVERRIDES = {'release': 'end', 'search_budget': 0, 'hold_max_frames': 300, 'window_frames': 300,
-                     'key_frame_time_range_s': 0.06, 'turn_confirm_steps': 2, 'arm_max_evals': 40}
+                     'key_frame_time_range_s': 0.06, 'turn_confirm_steps': 2, 'arm_max_evals': 40,
+                     'search_max_frames': 8}
 KAPPA_BLENDS = ('piecewise', 'linear')
 KAPPA_SOURCES = ('footprints', 'silhouette')
 
@@ -205,8 +206,9 @@ class FitterConfig:
     refine_online: bool = True
     #: Use every n-th eligible buffered frame in the factor search.
     search_subsample: int = 2
-    #: At most this many (most recent) frames in the factor search.
-    search_max_frames: int = 8
+    #: At most this many frames in the factor search: the most recent ones live (6: each online refinement
+    #: re-runs the search within the frame budget), spread over the sequence offline (8, the offline overrides).
+    search_max_frames: int = 6
     #: Termination of the 1-D searches (factor units).
     search_tol: float = 0.02
     #: Shoulder + elbow search: 'nelder_mead' | 'coordinate' (golden per axis) | 'grid'.
