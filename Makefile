@@ -19,7 +19,7 @@ help:
 	@echo "make lint   - ruff only"
 	@echo "make bench  - benchmarks -> docs/benchmarks.md (MediaPipe baseline in its own .bench-venv)"
 	@echo "make bench-keyframes - key frames and footprints on the real walks -> docs/keyframes.md"
-	@echo "make soak   - long live-chain load test -> docs/robustness.md"
+	@echo "make soak   - 10 min live-chain load test at 30 fps, then a 10x burst -> docs/robustness.md"
 	@echo "make bag    - regenerate bags/default from the project's own body and motion model"
 
 setup: $(BUILD_STAMP)
@@ -51,7 +51,7 @@ bench: setup
 	$(RUN) python -m gait_bringup.bench
 
 soak: setup
-	$(RUN) python -m gait_bringup.soak
+	$(RUN) python -m gait_bringup.soak --burst
 
 bag: setup
 	$(RUN) ros2 run gait_bringup make_bag -o bags/default
