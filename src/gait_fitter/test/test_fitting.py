@@ -402,10 +402,12 @@ def _aligner(walk, **kw):
     return fitter
 
 
-@pytest.mark.parametrize('slide_m', [-0.35, -0.08, 0.0, 0.12, 0.4])
+@pytest.mark.parametrize('slide_m', [-1.5, -0.35, -0.08, 0.0, 0.12, 0.4, 1.2])
 def test_template_alignment_recovers_a_known_slide(slide_m):
     """The silhouette is the model slid along the heading by a known distance: ``_align`` finds it (to
-    about a search pixel) in one render, and its RQI is ~1."""
+    about a search pixel) in one render, and its RQI is ~1. Slides beyond the +-0.6 m range (a panning
+    camera) are found too: the window also covers the slide that puts the model's centroid on the
+    silhouette's."""
     walk, _ = _walk()
     pose = walk.poses[20].copy()
     r = SilhouetteRenderer(walk.body, CAM)
@@ -418,26 +420,10 @@ def test_template_alignment_recovers_a_known_slide(slide_m):
     assert fitter.stats['renders'] - n0 == 1
     px_per_m = CAM.K[0, 0] / 5.0 / fitter.rqi_factor  # search pixels per metre at 5 m
     assert d == pytest.approx(slide_m, abs=1.0 / px_per_m)
-    # search resolution and sampling: ~0.85 for an exact match; never below the unslid pose's
-    assert q > 0.8
+    # search resolution and sampling: ~0.85 for an exact match (far slides: the slid template differs from
+    # the render there, perspective); never below the unslid pose's
+    assert q > (0.8 if abs(slide_m) <= 0.6 else 0.65)
     assert q >= fitter._rqi(fr, pose) - 1e-9
-
-
-@pytest.mark.parametrize('slide_m', [-1.5, 1.2])
-def test_template_alignment_reaches_a_silhouette_beyond_its_range(slide_m):
-    """A panning camera moves the person further from the open-loop placement than +-range: the window
-    also covers the slide that puts the model's centroid on the silhouette's, so the slide is still found."""
-    walk, _ = _walk()
-    pose = walk.poses[20].copy()
-    r = SilhouetteRenderer(walk.body, CAM)
-    moved = pose.copy()
-    moved[:2] += slide_m * np.array([math.cos(pose[3]), math.sin(pose[3])])
-    fitter = _aligner(walk, tune_width=False)
-    fr = fitter._admit(FitInput(0, 0, r.render(moved), CycleInfo((), (), None)))
-    q, d = fitter._align(fr, pose, 0.6)
-    px_per_m = CAM.K[0, 0] / 5.0 / fitter.rqi_factor
-    assert d == pytest.approx(slide_m, abs=1.0 / px_per_m)
-    assert q > 0.65  # the slid template differs from the render at the far slide (perspective)
 
 
 def test_template_alignment_slides_a_cut_person_out_of_the_image():
