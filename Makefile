@@ -48,18 +48,18 @@ lint: setup
 	$(RUN) ruff check src test tools
 
 bench: setup
-	$(RUN) python -m gait_bringup.bench
+	$(RUN) python -m gait_eval.bench
 
 soak: setup
-	$(RUN) python -m gait_bringup.soak --burst
+	$(RUN) python -m gait_eval.soak --burst
 
 bag: setup
-	$(RUN) ros2 run gait_bringup make_bag -o bags/default
+	$(RUN) ros2 run gait_sim make_bag -o bags/default
 
 bench-keyframes: setup
-	$(RUN) python -m gait_bringup.bench_keyframes
+	$(RUN) python -m gait_eval.bench_keyframes
 
-include tools/bench.mk
+include src/gait_eval/bench.mk
 
 clean:
 	rm -rf build install log out

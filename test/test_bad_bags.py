@@ -317,7 +317,7 @@ def test_bag_content_is_never_evaluated():
 # -- a crash mid-run ------------------------------------------------------------------------------------
 @pytest.fixture(scope='module')
 def long_bag(tmp_path_factory) -> Path:
-    from gait_bringup.make_bag import BagSpec, write_bag
+    from gait_sim.make_bag import BagSpec, write_bag
 
     p = tmp_path_factory.mktemp('long') / 'bag300'
     write_bag(p, BagSpec(n_frames=300))
@@ -333,7 +333,7 @@ INTERRUPT_FRAMES = 1200
 
 @pytest.fixture(scope='module')
 def interrupt_bag(tmp_path_factory) -> Path:
-    from gait_bringup.make_bag import BagSpec, write_bag
+    from gait_sim.make_bag import BagSpec, write_bag
 
     p = tmp_path_factory.mktemp('long') / f'bag{INTERRUPT_FRAMES}'
     write_bag(p, BagSpec(n_frames=INTERRUPT_FRAMES))

@@ -18,10 +18,10 @@ import pytest
 import yaml
 from conftest import read_bag, stamp_ns
 
-from gait_bringup.make_bag import START_S, BagSpec
 from gait_bringup.pipeline import default_params_file
 from gait_common import names
 from gait_msgs.msg import FrameStatus
+from gait_sim.make_bag import START_S, BagSpec
 
 pytestmark = pytest.mark.live
 
@@ -51,7 +51,7 @@ def fast_params(tmp_path_factory) -> Path:
 @pytest.fixture(scope='module')
 def walk_bag(tmp_path_factory):
     """(bag path, ground-truth key frames, frames, period): right, back and right again, 3 x 90 frames at 25 fps."""
-    from gait_bringup.soak import round_trip_walk, write_walk_bag
+    from gait_eval.soak import round_trip_walk, write_walk_bag
 
     walk = round_trip_walk(BagSpec(n_frames=LEG_FRAMES), legs=3)
     path = tmp_path_factory.mktemp('walk') / 'walk'
@@ -280,7 +280,7 @@ def test_a_10x_burst_is_shed_and_every_frame_accounted_for(tmp_path):
     Before the keyframes node had a worker and the reliable inputs were KEEP_ALL, a 10 s burst left 8 to 387
     of 3000 images with no status at all (lost in a DDS reader's history or behind a starved callback).
     """
-    from gait_bringup.soak import SHED_STAGES, run_soak
+    from gait_eval.soak import SHED_STAGES, run_soak
 
     r = run_soak(minutes=0.25, fps=30.0, burst=True, burst_factor=10.0, burst_seconds=5.0, settle_s=5.0,
                  domain_id=DOMAIN_ID, log_dir=tmp_path / 'logs', spec=BagSpec(n_frames=LEG_FRAMES, fps=30.0),

@@ -16,8 +16,7 @@ setup(
         (os.path.join('share', package_name, 'config'), glob('config/*.yaml')),
         (os.path.join('share', package_name, 'urdf'), glob('urdf/*')),
     ],
-    package_data={package_name: ['data/*.json', 'py.typed']},
-    install_requires=['setuptools'],
+        install_requires=['setuptools'],
     zip_safe=False,
     maintainer='gait developers',
     maintainer_email='gait@example.org',
@@ -30,6 +29,5 @@ setup(
         'record = gait_bringup.record:main',
         'import = gait_bringup.import_footage:main',
         'demo = gait_bringup.demo:main',
-        'make_bag = gait_bringup.make_bag:main',
     ]},
 )

@@ -268,8 +268,7 @@ def import_footage(source, output, *, masks=None, background=None, fps: float | 
     from std_msgs.msg import Header
 
     from gait_bringup.bagio import BagWriter
-    from gait_bringup.make_bag import camera_info_msg
-    from gait_common.msgconv import fill_image_msg, set_stamp
+    from gait_common.msgconv import camera_info_msg, fill_image_msg, set_stamp
     from gait_tracker.segmentation import Segmenter, read_video
 
     footage = open_footage(source)

@@ -58,3 +58,20 @@ def camera_from_info(msg, *, height_m: float, pitch_rad: float = 0.0):
 
     K = np.asarray(msg.k, dtype=float).reshape(3, 3)
     return CameraModel(K, int(msg.width), int(msg.height), height_m=height_m, pitch_rad=pitch_rad)
+
+
+def camera_info_msg(cam, header):
+    """A ``sensor_msgs/CameraInfo`` for ``cam`` (a :class:`gait_common.camera.CameraModel`): plumb_bob, no distortion."""
+    from sensor_msgs.msg import CameraInfo
+
+    m = CameraInfo()
+    m.header = header
+    m.width, m.height = cam.width, cam.height
+    m.distortion_model = 'plumb_bob'
+    m.d = [0.0] * 5
+    m.k = cam.K.ravel().tolist()
+    m.r = np.eye(3).ravel().tolist()
+    P = np.zeros((3, 4))
+    P[:, :3] = cam.K
+    m.p = P.ravel().tolist()
+    return m

@@ -46,7 +46,7 @@ posture; median over the remembered key frames.
 Factors (RQI). The knee factor maximising the mean RQI over subsampled recent frames (``search_max_frames``) is found by
 golden-section search (~10 evaluations); then the shoulder and elbow factors together by a bounded
 Nelder-Mead (~20-25 evaluations; ``arm_search`` also offers coordinate-wise golden, ~40, and a 7x7 grid,
-49 -- same optimum on the synthetic benchmark, see ``tools/bench_fitting.py``). Before the knee, the body
+49 -- same optimum on the synthetic benchmark, see ``gait_eval.bench_fitting``). Before the knee, the body
 girth (``tune_width``, not in the paper) by golden-section. Online the factors are refined at every new
 key frame within +-``refine_span`` of the current values, on the bounded window of recent masks;
 already-released frames are not revisited.

@@ -25,7 +25,7 @@ from gait_fitter.fitting import (
     optimize_pose,
 )
 from gait_fitter.render import SilhouetteRenderer, rqi
-from gait_fitter.synthesis import synthesize_walk
+from gait_sim.synthesis import synthesize_walk
 
 CAM = CameraModel.default(320, 240)
 LAG = 3  # frames between an event and its confirmation upstream
@@ -491,7 +491,7 @@ def test_search_resolution_follows_the_person_size():
 
 
 def _folded_walk(n_frames=140, band_m=1.8):
-    from gait_fitter.synthesis import fold_walk
+    from gait_sim.synthesis import fold_walk
 
     walk, turns = fold_walk(synthesize_walk(n_frames=n_frames, fps=25.0, height_m=1.75, depth_y_m=5.0,
                                             start_x_m=-0.6), band_m)

@@ -15,7 +15,7 @@ from gait_fitter.body import PART_ID, PART_NAMES, BodyShape, Superquadric
 from gait_fitter.kinematics import forward_kinematics
 from gait_fitter.markers import BodyMarkers, body_markers, superquadric_mesh
 from gait_fitter.render import SilhouetteRenderer
-from gait_fitter.synthesis import synthesize_walk
+from gait_sim.synthesis import synthesize_walk
 
 
 @pytest.fixture(scope='module')

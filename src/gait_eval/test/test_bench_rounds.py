@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from gait_bringup.bench import best_round, merge_mediapipe
+from gait_eval.bench import best_round, merge_mediapipe
 
 
 def _run(cpu_s: float, fps: float) -> dict:

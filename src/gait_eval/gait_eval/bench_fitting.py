@@ -1,18 +1,18 @@
 #!/usr/bin/env python3
 """Fitting benchmark (issue #4 item 8): joint-angle RMSE, IoU and CPU per frame of three fitting rows side by side.
 
-    make bench-fitting                    # = tools/in_env python -m gait_fitter.bench_fitting
-    python -m gait_fitter.bench_fitting --quick    # smoke run, writes out/bench_fitting/ instead of docs/
+    make bench-fitting                    # = tools/in_env python -m gait_eval.bench_fitting
+    python -m gait_eval.bench_fitting --quick    # smoke run, writes out/bench_fitting/ instead of docs/
 
 Sequences with known joint angles, rendered by the project's superquadric body model (so the silhouette is
 exact and the ground truth is the pose that drew it):
 
 * DeepMimic (``../shared/data/deepmimic_walk``): the mocap limb angles drive our body
-  (:func:`gait_fitter.mocap.mocap_to_synthetic`, stance feet planted, key frames = the mocap's heel strikes,
-  :func:`gait_fitter.mocap.estimate_key_frames` ``'feet'``). The looping walk at its own speed and
+  (:func:`gait_sim.mocap.mocap_to_synthetic`, stance feet planted, key frames = the mocap's heel strikes,
+  :func:`gait_sim.mocap.estimate_key_frames` ``'feet'``). The looping walk at its own speed and
   time-compressed (the same angles, faster cadence), two body sizes and both directions, and a segment of the
   long walk (real step-to-step variation). Skipped with a printed reason when the data is absent.
-* the project's own model (:func:`gait_fitter.synthesis.synthesize_walk`) at several cadences, heights, kappas
+* the project's own model (:func:`gait_sim.synthesis.synthesize_walk`) at several cadences, heights, kappas
   and knee / shoulder / elbow factors.
 
 Every sequence is fitted three times from the same inputs (the same masks, key frames at the nearest whole
@@ -63,14 +63,14 @@ from pathlib import Path
 
 import numpy as np
 
-from gait_common import sysinfo
 from gait_common.camera import CameraModel
+from gait_eval import sysinfo
+from gait_eval.paths import data_root, workspace_root
 from gait_fitter import fitting as _fitting
 from gait_fitter.render import rqi
-from gait_fitter.synthesis import SyntheticWalk, synthesize_walk
+from gait_sim.synthesis import SyntheticWalk, synthesize_walk
 
-ROOT = Path(__file__).resolve().parents[3]
-DATA = ROOT.parent / 'shared' / 'data'
+ROOT = workspace_root()
 #: Joints reported (name, index of the left column in JOINT_NAMES; the right one follows).
 JOINTS = (('hip', 4), ('knee', 6), ('shoulder', 8), ('elbow', 10))
 #: Targets of issue #4 item 8 (degrees; IoU on rendered data; CPU ratio per_frame / keyframe).
@@ -151,7 +151,7 @@ def deepmimic_sequences(data_dir: Path, cam: CameraModel, n_frames: int,
                         quick: bool = False) -> tuple[list[Sequence], str]:
     """DeepMimic-driven walks, or ``([], reason)`` when the data is absent / unreadable."""
     from gait_fitter.body import BodyShape
-    from gait_fitter.mocap import load_deepmimic, mocap_to_synthetic, resample, walk_from_frames
+    from gait_sim.mocap import load_deepmimic, mocap_to_synthetic, resample, walk_from_frames
 
     data_dir = Path(data_dir)
     loop, long_walk = data_dir / 'humanoid3d_walk.txt', data_dir / 'humanoid3d_long_walk1.txt'
@@ -455,7 +455,7 @@ def overlay_strip(seq: Sequence, entry: dict, frames: list[int], path: Path, *, 
     """Model fill (translucent) and outline over ``frames`` of the rendered colour video, one strip per row."""
     import cv2
 
-    from gait_fitter.synthesis import render_frames
+    from gait_sim.synthesis import render_frames
 
     if images is None:
         want = set(frames)
@@ -667,7 +667,7 @@ def _f(v: float, fmt: str = '.1f') -> str:
 def write_markdown(report: dict, path: Path, *, machine: dict, command: str, args_text: str,
                    overlays: list[tuple[str, str]], casia: dict | None, skipped: list[str], wall_s: float) -> str:
     L = ['# Fitting benchmark', '',
-         'Written by `make bench-fitting` (`python -m gait_fitter.bench_fitting`; the method is in its docstring).',
+         'Written by `make bench-fitting` (`python -m gait_eval.bench_fitting`; the method is in its docstring).',
          'Issue #4 item 8: joint-angle RMSE, IoU and CPU per frame of key-frame tuning, per-frame mode and the',
          'untuned normative prior, side by side on the same sequences in one run. Figures are of one run on a',
          'shared machine; nothing here is asserted by a test.', '',
@@ -804,8 +804,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--width', type=int, default=320)
     ap.add_argument('--height', type=int, default=240)
     ap.add_argument('--lag', type=int, default=3, help='key frames / footprints are confirmed this many frames late')
-    ap.add_argument('--deepmimic', default=str(DATA / 'deepmimic_walk'), help="DeepMimic walk folder ('' = skip)")
-    ap.add_argument('--casia', default=str(DATA / 'casia_b_090'), help="CASIA-B 090 folder ('' = skip)")
+    ap.add_argument('--data', default=None, help='real walking data, read only (default: $GAIT_DATA, else ../shared/data)')
+    ap.add_argument('--deepmimic', default=None, help="DeepMimic walk folder (default DATA/deepmimic_walk; '' = skip)")
+    ap.add_argument('--casia', default=None, help="CASIA-B 090 folder (default DATA/casia_b_090; '' = skip)")
     ap.add_argument('--no-synthetic', dest='synthetic', action='store_false')
     ap.add_argument('--only', default='', help='run only the sequences whose name contains this')
     ap.add_argument('--out', default=None, help='report folder (default docs/, quick: out/bench_fitting/)')
@@ -813,6 +814,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--variant', action='append', default=[],
                     help="extra row 'name:field=value;field=value' (FitterConfig overrides, repeatable)")
     args = ap.parse_args(argv)
+    data = data_root(args.data)
+    if args.deepmimic is None:
+        args.deepmimic = str(data / 'deepmimic_walk')
+    if args.casia is None:
+        args.casia = str(data / 'casia_b_090')
     t_wall = time.time()
     frames = args.frames or (40 if args.quick else 80)
     out = Path(args.out) if args.out else (ROOT / 'out' / 'bench_fitting' if args.quick else ROOT / 'docs')
@@ -879,7 +885,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f'  {t}: {m} -> {v}')
     machine['loadavg_end'] = machine_info()['loadavg']
     cmd = 'make bench-fitting' if not argv and len(sys.argv) == 1 else \
-        'python -m gait_fitter.bench_fitting ' + ' '.join(argv if argv is not None else sys.argv[1:])
+        'python -m gait_eval.bench_fitting ' + ' '.join(argv if argv is not None else sys.argv[1:])
     args_text = (f'{frames} frames per sequence, {args.width}x{args.height}, lag {args.lag}'
                  + (', quick' if args.quick else ''))
     md = out / 'fitting.md'

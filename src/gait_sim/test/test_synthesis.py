@@ -9,7 +9,7 @@ import pytest
 from gait_common.camera import CameraModel
 from gait_fitter.kinematics import forward_kinematics
 from gait_fitter.render import SilhouetteRenderer
-from gait_fitter.synthesis import render_frames, synthesize_walk
+from gait_sim.synthesis import render_frames, synthesize_walk
 
 
 @pytest.fixture(scope='module', params=[1, -1], ids=['right', 'left'])

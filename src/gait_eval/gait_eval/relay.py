@@ -1,6 +1,6 @@
 """Do-nothing stand-ins for the three gait nodes: the transport-only baseline of the live benchmark.
 
-``python -m gait_bringup.relay ROLE [--mode chain|image]`` starts one relay node. Three of them (roles
+``python -m gait_eval.relay ROLE [--mode chain|image]`` starts one relay node. Three of them (roles
 ``tracker``, ``keyframes``, ``fitter``) have the chain's topology and QoS but do no work: they take the
 raw CDR bytes (``raw=True``: no deserialisation) and publish a pre-serialised message whose header stamp
 is patched to the input's, so the measured rate and latency are those of DDS plus rclpy alone.

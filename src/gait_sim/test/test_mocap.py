@@ -16,7 +16,8 @@ from gait_common.camera import CameraModel
 from gait_common.names import JOINT_INDEX
 from gait_fitter.body import BodyShape
 from gait_fitter.kinematics import forward_kinematics
-from gait_fitter.mocap import (
+from gait_fitter.motion import MotionModel
+from gait_sim.mocap import (
     DEEPMIMIC_TO_GROUND,
     DeepMimicSkeleton,
     estimate_key_frames,
@@ -28,8 +29,7 @@ from gait_fitter.mocap import (
     resample,
     walk_from_frames,
 )
-from gait_fitter.motion import MotionModel
-from gait_fitter.synthesis import SyntheticWalk, render_frames
+from gait_sim.synthesis import SyntheticWalk, render_frames
 
 DATA = Path(__file__).resolve().parents[3].parent / 'shared' / 'data' / 'deepmimic_walk'
 needs_data = pytest.mark.skipif(not (DATA / 'humanoid3d_walk.txt').is_file(),

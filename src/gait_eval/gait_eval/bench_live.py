@@ -1,7 +1,7 @@
 """Live part of `make bench`: a bag played through the node chain, or through do-nothing relays, over DDS.
 
 One run starts three processes (the real ``tracker``/``keyframes``/``fitter``, started as
-:class:`gait_bringup.live.NodeProcesses` starts them, or the relays of :mod:`gait_bringup.relay`) on a
+:class:`gait_bringup.live.NodeProcesses` starts them, or the relays of :mod:`gait_eval.relay`) on a
 private ``ROS_DOMAIN_ID`` with localhost discovery, waits until every endpoint is matched, plays the
 bag's image, mask and camera_info topics from this process (:class:`gait_bringup.play.Player`, reliable)
 and receives ``gait/status``, ``gait/joint_states`` and ``gait/key_frames`` here.
@@ -189,7 +189,7 @@ def _commands(kind: str, params_file: str) -> dict[str, list[str]]:
                       '-p', 'input_qos:=reliable', *(_FITTER_ARGS.get(kind, []) if exe == 'fitter' else [])]
                 for pkg, exe in CHAIN}
     mode = kind.split(':', 1)[1]
-    return {role: [sys.executable, '-m', 'gait_bringup.relay', role, '--mode', mode] for role in ROLES}
+    return {role: [sys.executable, '-m', 'gait_eval.relay', role, '--mode', mode] for role in ROLES}
 
 
 def run(bag, *, kind: str = 'chain', rate: float = 1.0, bag_fps: float = 30.0, name: str = '',

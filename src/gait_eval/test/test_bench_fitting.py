@@ -1,4 +1,4 @@
-"""The fitting benchmark's core (gait_fitter.bench_fitting) on a tiny synthetic walk: scoring, report, skips."""
+"""The fitting benchmark's core (gait_eval.bench_fitting) on a tiny synthetic walk: scoring, report, skips."""
 
 import math
 
@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from gait_common.camera import CameraModel
-from gait_fitter import bench_fitting as bf
+from gait_eval import bench_fitting as bf
 
 DEG = math.pi / 180
 N_FRAMES = 40

@@ -1,7 +1,7 @@
-"""`make bag` / `ros2 run gait_bringup make_bag -o bags/default`: render the project's own synthetic walk.
+"""`make bag` / `ros2 run gait_sim make_bag -o bags/default`: render the project's own synthetic walk.
 
 The walker is the project's body model (16 superquadrics) driven by its normative motion model, with
-the stance foot planted (gait_fitter.synthesis). The bag holds the inputs (image, mask, camera_info)
+the stance foot planted (gait_sim.synthesis). The bag holds the inputs (image, mask, camera_info)
 and the ground truth on topics of their own: joint angles, key frames (double support) and
 footprints. Deterministic for a given seed.
 """
@@ -43,25 +43,9 @@ class BagSpec:
     encoding: str = 'bgr8'
 
 
-def camera_info_msg(cam: CameraModel, header):
-    from sensor_msgs.msg import CameraInfo
-
-    m = CameraInfo()
-    m.header = header
-    m.width, m.height = cam.width, cam.height
-    m.distortion_model = 'plumb_bob'
-    m.d = [0.0] * 5
-    m.k = cam.K.ravel().tolist()
-    m.r = np.eye(3).ravel().tolist()
-    P = np.zeros((3, 4))
-    P[:, :3] = cam.K
-    m.p = P.ravel().tolist()
-    return m
-
-
 def write_bag(path, spec: BagSpec = BagSpec(), *, overwrite: bool = False) -> dict[str, int]:
     """Render ``spec`` and write the bag; returns message counts per topic."""
-    from gait_fitter.synthesis import synthesize_walk
+    from gait_sim.synthesis import synthesize_walk
 
     cam = CameraModel.default(spec.width, spec.height, height_m=spec.camera_height_m)
     walk = synthesize_walk(n_frames=spec.n_frames, fps=spec.fps, height_m=spec.height_m,
@@ -79,9 +63,9 @@ def write_walk(path, walk, cam: CameraModel, *, fps: float, seed: int, encoding:
     from std_msgs.msg import Header
 
     from gait_bringup.bagio import BagWriter
-    from gait_common.msgconv import fill_image_msg, set_stamp
-    from gait_fitter.synthesis import render_frames
+    from gait_common.msgconv import camera_info_msg, fill_image_msg, set_stamp
     from gait_msgs.msg import Footprint, KeyFrame
+    from gait_sim.synthesis import render_frames
 
     n_frames = len(walk.poses)
     period_ns = round(1e9 / fps)

@@ -21,7 +21,7 @@ The means are the midpoints of the stored ``[mean - sd, mean + sd]`` bands. The 
 
 Usage::
 
-    python3 src/gait_fitter/tools/make_normative_curves.py [--source-dir DIR] [--harmonics 12] [--out FILE]
+    python3 tools/make_normative_curves.py [--source-dir DIR] [--harmonics 12] [--out FILE]
 """
 
 from __future__ import annotations
@@ -35,9 +35,9 @@ from pathlib import Path
 import numpy as np
 
 HERE = Path(__file__).resolve()
-REPO = HERE.parents[3]
+REPO = HERE.parents[1]
 DEFAULT_SOURCE = REPO.parent / 'shared' / 'data' / 'normative'
-DEFAULT_OUT = HERE.parents[1] / 'gait_fitter' / 'data' / 'normative_curves.json'
+DEFAULT_OUT = REPO / 'src' / 'gait_fitter' / 'gait_fitter' / 'data' / 'normative_curves.json'
 SCHWARTZ_SPEEDS = ('VerySlow', 'Slow', 'Free', 'Fast', 'VeryFast')
 
 

@@ -1,6 +1,6 @@
 """`make bench`: the pipeline measured offline and live, against its baselines, in one run (issue #5).
 
-    python -m gait_bringup.bench [--quick] [--out docs] [--work out/bench] [--data ../shared/data]
+    python -m gait_eval.bench [--quick] [--out docs] [--work out/bench] [--data ../shared/data]
 
 Writes ``OUT/benchmarks.md`` (tables, machine, versions, targets as ratios) and ``OUT/bench/*.png``;
 intermediate bags, frames, logs and the raw numbers (``results.json``) go to ``WORK``. Nothing is
@@ -14,10 +14,10 @@ What runs, in order (``--quick``: fewer and shorter inputs, for development):
    (when ``--data`` has them), and a rendered 720x480 rgb8 bag at 30 fps for the live chain.
 2. Offline: ``process_bag`` on each input in a fresh process (so peak RSS is per run), key-frame mode,
    and per-frame mode on some; CPU per stage from ``RunSummary.stage_cpu_s``.
-3. MediaPipe Pose (``tools/bench_mediapipe.py`` in ``.bench-venv``) on the same frames, exported as PNG.
+3. MediaPipe Pose (``src/gait_eval/gait_eval/bench_mediapipe.py`` in ``.bench-venv``) on the same frames, exported as PNG.
 4. Live: the 720x480 bag through the three node processes at 30 fps and unpaced, and the same through
-   do-nothing relays (``gait_bringup.relay``, ``gait_bringup.bench_live``).
-5. Plots (``tools/bench_plots.py`` in ``.bench-venv``: matplotlib) and the overlay strip (OpenCV).
+   do-nothing relays (``gait_eval.relay``, ``gait_eval.bench_live``).
+5. Plots (``src/gait_eval/gait_eval/bench_plots.py`` in ``.bench-venv``: matplotlib) and the overlay strip (OpenCV).
 """
 
 from __future__ import annotations
@@ -37,7 +37,9 @@ from pathlib import Path
 
 import numpy as np
 
-from gait_common import names, sysinfo
+from gait_common import names
+from gait_eval import sysinfo
+from gait_eval.paths import data_root, workspace_root
 
 #: Sagittal joints compared with MediaPipe and the ground truth, JointState indices.
 HIP_KNEE = {'l_p_hip': 4, 'r_p_hip': 5, 'l_knee': 6, 'r_knee': 7}
@@ -53,18 +55,7 @@ OWN_PLOTS = ('trajectory_keyframes.png', 'rqi.png', 'latency_hist.png', 'latency
              'overlay_strip.png')
 
 
-def repo_root() -> Path:
-    env = os.environ.get('GAIT_ROOT')
-    if env and (Path(env) / 'bags').is_dir():
-        return Path(env)
-    here = Path(__file__).resolve()
-    for p in here.parents:
-        if (p / 'bags' / 'default').is_dir() and (p / 'src').is_dir():
-            return p
-    return Path.cwd()
-
-
-ROOT = repo_root()
+ROOT = workspace_root()
 
 
 @dataclass(frozen=True)
@@ -191,8 +182,8 @@ def derive_bag(src, dst, *, max_frames: int | None = None, size: tuple[int, int]
     from rclpy.serialization import deserialize_message
 
     from gait_bringup.bagio import BagWriter, read_raw, ros_message_class
-    from gait_bringup.bench_live import cdr_stamp_ns
     from gait_common.msgconv import fill_image_msg, image_msg_to_array, mask_msg_to_bool
+    from gait_eval.bench_live import cdr_stamp_ns
 
     per_frame = {names.TOPIC_IMAGE, names.TOPIC_MASK, names.TOPIC_CAMERA_INFO, names.TOPIC_GT_JOINT_STATES}
     stamps, first = [], None
@@ -268,9 +259,9 @@ def write_walk_bag(path, n_frames: int, *, band_m: float = 2.5) -> list[int]:
     pose with heading pi and left and right exchanged. Writes the inputs and the ground truth as
     ``write_bag`` does; returns the frames at which the walker turns.
     """
-    from gait_bringup.make_bag import BagSpec, write_walk
     from gait_common.camera import CameraModel
-    from gait_fitter.synthesis import fold_walk, synthesize_walk
+    from gait_sim.make_bag import BagSpec, write_walk
+    from gait_sim.synthesis import fold_walk, synthesize_walk
 
     spec = BagSpec()
     kw = dict(fps=spec.fps, height_m=spec.height_m, cadence_steps_per_min=spec.cadence_steps_per_min,
@@ -353,7 +344,7 @@ def segmenter_cpu_ms(video: Path, background: Path) -> float:
 
 def prepare_inputs(plan: Plan, work: Path, data: Path, log: Log) -> tuple[dict[str, Input], dict[str, str]]:
     from gait_bringup.import_footage import import_footage
-    from gait_bringup.make_bag import BagSpec, write_bag
+    from gait_sim.make_bag import BagSpec, write_bag
 
     inputs: dict[str, Input] = {}
     skipped: dict[str, str] = {}
@@ -478,7 +469,7 @@ def run_offline(work: Path, name: str, inp: Input, mode: str, log: Log) -> dict:
     spec_path = runs / f'{name}.spec.json'
     spec_path.write_text(json.dumps(spec))
     t0 = time.monotonic()
-    proc = subprocess.run([sys.executable, '-m', 'gait_bringup.bench', '--worker', str(spec_path)],
+    proc = subprocess.run([sys.executable, '-m', 'gait_eval.bench', '--worker', str(spec_path)],
                           capture_output=True, text=True)
     if proc.returncode != 0:
         log(f'offline {name}: FAILED (exit {proc.returncode}): {proc.stderr.strip()[-800:]}')
@@ -704,7 +695,7 @@ def run_mediapipe(work: Path, inputs: dict[str, Input], log: Log, *, tag: str = 
                   export: bool = True) -> tuple[dict | None, str]:
     py = bench_python()
     if not py.exists():
-        return None, f'{py} not found: `make bench` creates it (tools/bench.mk); MediaPipe skipped'
+        return None, f'{py} not found: `make bench` creates it (src/gait_eval/bench.mk); MediaPipe skipped'
     args = []
     for inp in inputs.values():
         if inp.mediapipe:
@@ -718,7 +709,7 @@ def run_mediapipe(work: Path, inputs: dict[str, Input], log: Log, *, tag: str = 
     env = {k: v for k, v in os.environ.items() if not k.startswith(('PYTHON', 'LD_LIBRARY', 'AMENT', 'VIRTUAL_ENV'))}
     env['GLOG_minloglevel'] = '2'
     env['TF_CPP_MIN_LOG_LEVEL'] = '2'
-    proc = subprocess.run([str(py), str(ROOT / 'tools' / 'bench_mediapipe.py'), '--out', str(out), *args],
+    proc = subprocess.run([str(py), str(Path(__file__).with_name('bench_mediapipe.py')), '--out', str(out), *args],
                           capture_output=True, text=True, env=env)
     (work / f'mediapipe{tag}.log').write_text(proc.stdout + proc.stderr)
     if proc.returncode != 0:
@@ -812,7 +803,7 @@ def run_live_suite(work: Path, inp: Input, log: Log, plan: Plan) -> list[dict]:
     """The chain at the bag's rate and unpaced (full mode: also at half its unpaced rate, "light load"),
     then the relays the same way (quick mode: ``relay:chain`` only).
     """
-    from gait_bringup import bench_live
+    from gait_eval import bench_live
 
     runs: list[dict] = []
 
@@ -1072,7 +1063,7 @@ def make_plots(work: Path, out_dir: Path, data: dict) -> tuple[list[str], str, s
     data_path.write_text(json.dumps(data))
     env = {k: v for k, v in os.environ.items() if not k.startswith(('PYTHON', 'LD_LIBRARY', 'AMENT', 'VIRTUAL_ENV'))}
     env['MPLBACKEND'] = 'Agg'
-    proc = subprocess.run([str(py), str(ROOT / 'tools' / 'bench_plots.py'), str(data_path), str(out_dir)],
+    proc = subprocess.run([str(py), str(Path(__file__).with_name('bench_plots.py')), str(data_path), str(out_dir)],
                           capture_output=True, text=True, env=env)
     if proc.returncode != 0:
         return [], '', f'bench_plots.py failed (exit {proc.returncode}): {proc.stderr.strip()[-600:]}'
@@ -1197,7 +1188,7 @@ def write_report(path: Path, *, plan, machine, log, inputs, skipped, offline, an
     # -- how
     L += ['## How it was measured', '',
           '- **Offline**: `gait_bringup.process.process_bag` in a fresh Python process per run '
-          '(`python -m gait_bringup.bench --worker`), so the peak RSS (`VmHWM` of `/proc/self/status`) is that '
+          '(`python -m gait_eval.bench --worker`), so the peak RSS (`VmHWM` of `/proc/self/status`) is that '
           'run\'s; '
           '"before" is the RSS after the imports. CPU per stage is `RunSummary.stage_cpu_s` '
           '(`time.process_time` around each stage call); "other" is the rest of the process\'s CPU time '
@@ -1220,7 +1211,7 @@ def write_report(path: Path, *, plan, machine, log, inputs, skipped, offline, an
           'points to); knee = thigh - shank. Key frames: maxima of the horizontal ankle separation over +-3 '
           'frames, rising by >= 25 % of its 10-90 % range above the neighbouring minimum (the labels\' own rule '
           'with a noise guard).',
-          '- **Live**: `gait_bringup.bench_live`: three processes on a private `ROS_DOMAIN_ID`, localhost '
+          '- **Live**: `gait_eval.bench_live`: three processes on a private `ROS_DOMAIN_ID`, localhost '
           'discovery, started once "ready" (every subscription and link matched, then 1 s), the bag\'s image, '
           'mask and camera_info topics played from the bench process (`Player`). Latency = receipt of the '
           'JointState with stamp s minus publication of the image with stamp s, both on the bench process\'s '
@@ -1231,7 +1222,7 @@ def write_report(path: Path, *, plan, machine, log, inputs, skipped, offline, an
           'last answer; % = of one core over that span. "Held" frames are those the fitter keeps until the '
           'first key frame reaches it (index < the first KeyFrame\'s `confirmed_frame_index`); "at once" are '
           'the others.',
-          '- **Relays** (`gait_bringup.relay`): the same three-process topology, QoS and player, but each node '
+          '- **Relays** (`gait_eval.relay`): the same three-process topology, QoS and player, but each node '
           'takes the raw CDR bytes (no deserialisation) and publishes a pre-serialised message with the stamp '
           'patched in; `relay:chain` has the chain\'s message types, `relay:image` forwards the whole image at '
           'every hop.', '']
@@ -1487,7 +1478,7 @@ def baseline_section(inputs, offline, analyses, mp, mp_note, mpa) -> list[str]:
 
 
 def live_section(inputs, live) -> list[str]:
-    from gait_bringup.bench_live import QOS_TEXT
+    from gait_eval.bench_live import QOS_TEXT
 
     inp = inputs['live720']
     L = ['## Live chain over DDS', '',
@@ -1543,13 +1534,13 @@ def main(argv=None) -> int:
     ap.add_argument('--quick', action='store_true', help='shorter inputs and fewer runs (a few minutes)')
     ap.add_argument('--out', default=str(ROOT / 'docs'), help='where benchmarks.md and bench/*.png go')
     ap.add_argument('--work', default=str(ROOT / 'out' / 'bench'), help='intermediate bags, frames, logs')
-    ap.add_argument('--data', default=str(ROOT.parent / 'shared' / 'data'), help='real walking data (read only)')
+    ap.add_argument('--data', default=None, help='real walking data, read only (default: $GAIT_DATA, else ../shared/data)')
     ap.add_argument('--worker', help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.worker:
         return _worker(args.worker)
     plan = QUICK if args.quick else FULL
-    out_dir, work, data = Path(args.out), Path(args.work), Path(args.data)
+    out_dir, work, data = Path(args.out), Path(args.work), data_root(args.data)
     work.mkdir(parents=True, exist_ok=True)
     log = Log()
     machine = machine_info()

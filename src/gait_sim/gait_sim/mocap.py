@@ -58,7 +58,7 @@ from gait_common.names import JOINT_NAMES
 from gait_fitter.body import BodyShape
 from gait_fitter.kinematics import place_on_foot, sole_offsets
 from gait_fitter.motion import MotionModel
-from gait_fitter.synthesis import Footprint, SyntheticWalk
+from gait_sim.synthesis import Footprint, SyntheticWalk
 
 #: DeepMimic (y up, x forward, z right) -> gait_ground (x forward, y left, z up).
 DEEPMIMIC_TO_GROUND = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
@@ -738,7 +738,7 @@ def mocap_to_synthetic(walk: MocapWalk, *, body: BodyShape | None = None, direct
     """Our body model driven by the mocap limb angles, with planted stance feet: a render-ready walk.
 
     The limb angles are the mocap's (no scaling); the torso position follows from the stance foot
-    (:func:`gait_fitter.kinematics.place_on_foot`, as :func:`gait_fitter.synthesis.synthesize_walk`): the
+    (:func:`gait_fitter.kinematics.place_on_foot`, as :func:`gait_sim.synthesis.synthesize_walk`): the
     pivot is the side that struck last (from :func:`estimate_key_frames`), and at each key instant the
     leading foot becomes the pivot where its sole is at that instant, so a planted foot never slides in
     x/y. ``ground_contact='lowest'`` puts the lower sole on the floor, ``'stance'`` the stance sole.

@@ -1,9 +1,9 @@
 #!/usr/bin/env python3
 """The plots of `make bench` (runs in .bench-venv, which has matplotlib; no ROS).
 
-    .bench-venv/bin/python tools/bench_plots.py PLOT_DATA.json OUT_DIR
+    .bench-venv/bin/python src/gait_eval/gait_eval/bench_plots.py PLOT_DATA.json OUT_DIR
 
-PLOT_DATA.json is written by ``gait_bringup.bench`` (measured series only; null = no value). Prints
+PLOT_DATA.json is written by ``gait_eval.bench`` (measured series only; null = no value). Prints
 ``matplotlib=VERSION`` and then the name of every PNG written to OUT_DIR.
 """
 

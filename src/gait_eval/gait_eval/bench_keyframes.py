@@ -1,4 +1,4 @@
-"""Key-frame and footprint accuracy on real walks: `python -m gait_bringup.bench_keyframes [--out docs]`.
+"""Key-frame and footprint accuracy on real walks: `python -m gait_eval.bench_keyframes [--out docs]`.
 
 For each CASIA-B 001 walk (masks by the project's segmenter, background learned from the empty-room
 clip) and DAVIS lucia (hand masks), as a new user would: `import` the footage, `process` it, and
@@ -30,9 +30,9 @@ import cv2
 import numpy as np
 
 from gait_common import names
+from gait_eval.paths import data_root, workspace_root
 
-ROOT = Path(__file__).resolve().parents[3]
-DATA = ROOT.parent / 'shared' / 'data'
+ROOT = workspace_root()
 LABELS = ROOT / 'docs' / 'labels'
 CASIA_WALKS = ('nm-01', 'nm-02', 'nm-03', 'nm-04', 'nm-05', 'nm-06', 'bg-01', 'bg-02', 'cl-01', 'cl-02')
 
@@ -207,16 +207,16 @@ def plot(res: SeqResult, path: Path) -> None:
     cv2.imwrite(str(path), img)
 
 
-def sequences() -> list[tuple[str, dict]]:
+def sequences(data: Path) -> list[tuple[str, dict]]:
     seqs = []
-    casia = DATA / 'casia_b_090'
+    casia = data / 'casia_b_090'
     for walk in CASIA_WALKS:
         video = casia / f'001-{walk}-090.avi'
         lab = LABELS / f'casia_001-{walk}-090.txt'
         if video.exists() and lab.exists():
             seqs.append((f'casia_001-{walk}', {'source': video, 'labels': read_labels(lab),
                                                 'background': casia / '001-bkgrd-090.avi'}))
-    lucia = DATA / 'davis_lucia'
+    lucia = data / 'davis_lucia'
     if (lucia / 'JPEGImages').is_dir() and (LABELS / 'davis_lucia.txt').exists():
         seqs.append(('davis_lucia', {'source': lucia / 'JPEGImages', 'labels': read_labels(LABELS / 'davis_lucia.txt'),
                                      'masks': lucia / 'Annotations'}))
@@ -227,12 +227,14 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog='bench_keyframes', description=__doc__.splitlines()[0])
     ap.add_argument('--out', default=str(ROOT / 'docs'), help='where keyframes.md and bench/*.png go')
     ap.add_argument('--only', nargs='*', help='sequence names to run (default: all available)')
+    ap.add_argument('--data', default=None, help='real walking data, read only (default: $GAIT_DATA, else ../shared/data)')
     args = ap.parse_args(argv)
-    seqs = sequences()
+    data = data_root(args.data)
+    seqs = sequences(data)
     if args.only:
         seqs = [s for s in seqs if s[0] in args.only]
     if not seqs:
-        print(f'bench_keyframes: no data found under {DATA}; nothing to measure', file=sys.stderr)
+        print(f'bench_keyframes: no data found under {data}; nothing to measure', file=sys.stderr)
         return 1
     out = Path(args.out)
     (out / 'bench').mkdir(parents=True, exist_ok=True)
@@ -256,7 +258,7 @@ def write_report(results: list[SeqResult], path: Path) -> None:
     import platform
 
     lines = ['# Key frames and footprints on real walks', '',
-             'Written by `python -m gait_bringup.bench_keyframes` (see its docstring for the method);',
+             'Written by `python -m gait_eval.bench_keyframes` (see its docstring for the method);',
              'labels: `docs/labels/` (hand-checked double-support frames).',
              f'Machine: {platform.machine()}, {platform.processor() or "cpu"}, Python {platform.python_version()}.', '',
              'Columns: labels within the confirmation lag of the end of the video cannot be confirmed by an',

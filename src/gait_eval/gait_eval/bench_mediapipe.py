@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """MediaPipe Pose on image sequences, for `make bench` (runs in .bench-venv: mediapipe 0.10.21, numpy<2; no ROS).
 
-    .bench-venv/bin/python tools/bench_mediapipe.py --out mp.json NAME=DIR_OR_VIDEO [NAME=DIR_OR_VIDEO ...]
+    .bench-venv/bin/python src/gait_eval/gait_eval/bench_mediapipe.py --out mp.json NAME=DIR_OR_VIDEO [NAME=DIR_OR_VIDEO ...]
 
 Each input is a directory of PNG/JPEG frames (natural name order: ``2.png`` before ``10.png``) or a video
 file. All frames of a sequence are decoded into memory first, so the timing covers MediaPipe alone:

@@ -1,4 +1,4 @@
-"""`make soak` / `python -m gait_bringup.soak [--minutes 10] [--fps 30] [--burst]`: load test of the live chain.
+"""`make soak` / `python -m gait_eval.soak [--minutes 10] [--fps 30] [--burst]`: load test of the live chain.
 
 The three nodes run as separate processes over DDS (isolated ``ROS_DOMAIN_ID``, localhost discovery),
 exactly as in `demo`. The input is the project's synthetic walker walking to the right and back again
@@ -33,8 +33,9 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from gait_bringup.make_bag import START_S, BagSpec
 from gait_common import names
+from gait_eval.paths import workspace_root
+from gait_sim.make_bag import START_S, BagSpec
 
 #: Topics of the input and of the ground truth that the generated walk carries.
 INPUT_TOPICS = (names.TOPIC_CAMERA_INFO, names.TOPIC_IMAGE, names.TOPIC_MASK)
@@ -63,7 +64,7 @@ def _leg(spec: BagSpec, workdir: Path) -> tuple[list[WalkFrame], list[int]]:
     from rclpy.serialization import deserialize_message
 
     from gait_bringup.bagio import read_raw, ros_message_class
-    from gait_bringup.make_bag import write_bag
+    from gait_sim.make_bag import write_bag
 
     path = workdir / f'leg_{"right" if spec.direction > 0 else "left"}'
     write_bag(path, spec, overwrite=True)
@@ -628,7 +629,7 @@ def write_doc(path: Path, r: SoakResult) -> None:
     text = [
         '# Robustness: soak and burst figures',
         '',
-        'Written by `python -m gait_bringup.soak` (`make soak`); every run overwrites this file. The three '
+        'Written by `python -m gait_eval.soak` (`make soak`); every run overwrites this file. The three '
         'nodes run as separate processes over DDS on an isolated domain with the parameters shown; the input '
         'is the synthetic walker walking right and back, looped and re-stamped so that the stamps never '
         'jump back. Memory is `VmRSS`, CPU is user + system time of each node process (100 % = one core). '
@@ -687,7 +688,7 @@ def main(argv=None) -> int:
     for line in report_lines(r):
         print(line)
     if not args.no_doc:
-        root = Path(os.environ.get('GAIT_ROOT') or os.getcwd())
+        root = workspace_root()
         doc = Path(args.doc) if args.doc else root / 'docs' / 'robustness.md'
         write_doc(doc, r)
         print(f'report: {doc}')

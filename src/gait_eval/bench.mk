@@ -1,0 +1,31 @@
+# `make bench`: the benchmark's own venv, .bench-venv, for MediaPipe Pose (mediapipe 0.10.21
+# needs numpy<2, .venv has numpy 2) and matplotlib (the plots). Included from the Makefile.
+# It adds .bench-venv to the prerequisites of `bench` and a `bench-quick` target. Idempotent: pip runs
+# again only when src/gait_eval/bench-requirements.txt changes (or the venv was removed: `make distclean-bench`).
+BENCH_VENV := .bench-venv
+BENCH_STAMP := $(BENCH_VENV)/.deps-installed
+
+.PHONY: bench-venv bench-quick distclean-bench
+
+bench-venv: $(BENCH_STAMP)
+
+$(BENCH_STAMP): src/gait_eval/bench-requirements.txt
+	@test -n "$(PYTHON)" || { echo "python3 (3.11) is required"; exit 1; }
+	@if [ ! -x $(BENCH_VENV)/bin/python ]; then $(PYTHON) -m venv $(BENCH_VENV) || { \
+	  echo "could not create a venv: on Debian, apt-get install python3-venv"; exit 1; }; fi
+	$(BENCH_VENV)/bin/python -m pip install --disable-pip-version-check -q -r src/gait_eval/bench-requirements.txt
+	@touch $@
+
+bench: $(BENCH_STAMP)
+
+bench-quick: setup $(BENCH_STAMP)
+	$(RUN) python -m gait_eval.bench --quick
+
+distclean-bench:
+	rm -rf $(BENCH_VENV)
+
+# `make bench-fitting`: joint RMSE / IoU / CPU of key-frame tuning, per-frame mode and the untuned prior
+# -> docs/fitting.md, docs/bench/fitting_*.png
+.PHONY: bench-fitting
+bench-fitting: setup
+	$(RUN) python -m gait_eval.bench_fitting

@@ -1,0 +1,1 @@
+"""Simulated walkers with exact ground truth, and the bundled-bag generator (tests and evaluation only)."""
