@@ -325,9 +325,9 @@ def long_bag(tmp_path_factory) -> Path:
 
 
 #: Frames in the bag that `process` is killed or interrupted on. Long enough that the first output chunk
-#: (about 1.7 s into a 5.6 s run here) lands well before the end: the walker leaves the view after about 120
-#: frames, and the empty frames after it still cost the tracker its full time. At 300 frames the run was over
-#: before a 100 kB threshold was crossed, and the interrupt came during interpreter exit (CI, stop 8).
+#: lands well before the end (the walker leaves the view after about 120 frames, and the empty frames after
+#: it still cost the tracker its full time), so the signal arrives while `main()` runs, not during
+#: interpreter exit, where Python's default handler would kill the process.
 INTERRUPT_FRAMES = 1200
 
 

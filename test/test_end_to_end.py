@@ -60,12 +60,16 @@ def test_process_joint_angles_near_ground_truth(processed, bag_inputs):
     truth = _by_stamp(bag_inputs[names.TOPIC_GT_JOINT_STATES])
     est = np.array([j.position[4:] for j in out[names.TOPIC_JOINT_STATES]])
     gt = np.array([truth[stamp_ns(j)].position[4:] for j in out[names.TOPIC_JOINT_STATES]])
-    # Left and right cannot be told apart in a lateral silhouette: score the better global assignment.
+    # The near leg is larger and its foot lower in the image, so the fitter names the legs (leg_assignment
+    # 'auto'): score the assignment it chose, and require it to beat the mirrored one.
+    rmse_deg = np.degrees(np.sqrt(np.mean(np.square(est - gt), axis=0)))
     swapped = est[:, [1, 0, 3, 2, 5, 4, 7, 6]]
-    rmse_deg = min((np.degrees(np.sqrt(np.mean(np.square(e - gt), axis=0))) for e in (est, swapped)),
-                   key=lambda r: float(np.sum(r)))
-    # hips and knees within 10 deg RMSE: the chain times the motion model correctly
-    assert np.all(rmse_deg[:4] < 10.0), dict(zip(names.JOINT_NAMES[4:], rmse_deg.round(1), strict=True))
+    rmse_swapped = np.degrees(np.sqrt(np.mean(np.square(swapped - gt), axis=0)))
+    detail = {'as fitted': dict(zip(names.JOINT_NAMES[4:], rmse_deg.round(1), strict=True)),
+              'l/r swapped': dict(zip(names.JOINT_NAMES[4:], rmse_swapped.round(1), strict=True))}
+    # hips and knees within 10 deg RMSE: the chain times the motion model correctly and names the legs
+    assert np.all(rmse_deg[:4] < 10.0), detail
+    assert float(np.sum(rmse_deg[:4])) < float(np.sum(rmse_swapped[:4])), detail
 
 
 def test_live_chain_accounts_for_every_frame(live, bag_inputs):

@@ -132,8 +132,8 @@ def test_kill_and_restart_a_node_mid_stream(walk_bag, fast_params, tmp_path, nod
     shed = {_index(s, period) for s in statuses if s.reason == FrameStatus.REASON_SHED}
     n_fit = sum(i in set(fitted) for i in tail)
     assert n_fit + sum(i in shed for i in tail) >= 0.8 * len(tail), (resumed, fitted[-10:])
-    # (At least a quarter fitted: the CI run of stop 9 fitted 80 of 174 while other work shared the two cores;
-    # a chain that never came back fits none.)
+    # (At least a quarter fitted: on a loaded 2-core machine many of the tail frames can be shed; a chain
+    # that never came back fits none.)
     assert n_fit >= 0.25 * len(tail), (resumed, n_fit, len(tail))
     # ... and JointStates flow again within about one gait cycle of the next key frame being confirmed
     # (wall clock: a restarted node must not sit on its input).

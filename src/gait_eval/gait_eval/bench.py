@@ -1,4 +1,4 @@
-"""`make bench`: the pipeline measured offline and live, against its baselines, in one run (issue #5).
+"""`make bench`: the pipeline measured offline and live, against its baselines, in one run.
 
     python -m gait_eval.bench [--quick] [--out docs] [--work out/bench] [--data ../shared/data]
 
@@ -1123,7 +1123,7 @@ def write_report(path: Path, *, plan, machine, log, inputs, skipped, offline, an
     L += ['The load average shows whether other work shared the 2 cores during the run; wall-clock rates '
           'suffer from it first, CPU times much less.', '']
     # -- targets
-    L += ['## Targets (issue #5)', '']
+    L += ['## Targets', '']
     L += target_rows(plan, inputs, offline, analyses, mpa, live)
     # -- inputs
     L += ['## Inputs', '']

@@ -11,7 +11,7 @@ compare the published key frames with the hand-checked double-support labels in 
   so the lowest rows are the planted sole). The error of the detected footprint of that stance is the
   image distance divided by the silhouette height. The reference is derived from the silhouette and
   the labels only, not from anything the detector computes.
-- The fitted model's mean RQI per walk (issue #4: >= 0.70 on the CASIA 001 walks) and the time per frame
+- The fitted model's mean RQI per walk (target >= 0.70 on the CASIA 001 walks) and the time per frame
   per stage (CPU), from the same `process` run (offline defaults).
 A plot per sequence (trajectory, detected key frames and peaks, labels) goes to <out>/bench/.
 """
@@ -281,7 +281,7 @@ def write_report(results: list[SeqResult], path: Path) -> None:
     casia = [r.rqi_mean for r in results if r.name.startswith('casia') and math.isfinite(r.rqi_mean)]
     if casia:
         lines += ['', f'Mean RQI of the fitted model over the {len(casia)} CASIA-B walks: **{np.mean(casia):.3f}** '
-                  '(issue #4 target >= 0.70), from the same `process` runs (offline defaults). Frames where the '
+                  '(target >= 0.70), from the same `process` runs (offline defaults). Frames where the '
                   'person is only partly in view are fitted and counted too; frames without a person are not.']
     lines += ['', 'Plots: ' + ', '.join(f'[{r.name}](bench/keyframes_{r.name}.png)' for r in results), '']
     path.write_text('\n'.join(lines))

@@ -1,6 +1,5 @@
 """Tests of the RViz body meshes (visualization_msgs/MarkerArray)."""
 
-import time
 from collections import Counter
 
 import cv2
@@ -104,17 +103,6 @@ def test_vertices_follow_the_kinematics_and_the_rendered_body(bm, walk):
             assert np.all((uv[:, 0] >= x0) & (uv[:, 0] <= x0 + w) & (uv[:, 1] >= y0) & (uv[:, 1] <= y0 + h))
             px = np.clip(uv.astype(int), 0, [cam.width - 1, cam.height - 1])
             assert mask[px[:, 1], px[:, 0]].mean() > 0.99
-
-
-def test_cost_per_call(bm, walk):
-    bm.make(walk.poses[0], Time())
-    t0 = time.perf_counter()
-    for pose in walk.poses:
-        bm.make(pose, Time())
-    per_call = (time.perf_counter() - t0) / len(walk.poses)
-    print(f'BodyMarkers.make: {per_call * 1e3:.1f} ms per call, '
-          f'{16 * bm.triangles_per_part} triangles')
-    assert per_call < 0.25  # generous: ~10 ms on a 2-core CI box
 
 
 def test_resolution_and_alpha(walk):

@@ -1,7 +1,6 @@
 """Tests of the silhouette renderer and the RQI."""
 
 import math
-import time
 from dataclasses import replace
 
 import numpy as np
@@ -134,26 +133,6 @@ def test_rqi_edge_cases():
     assert rqi(b.astype(np.uint8) * 255, c) == pytest.approx(2 / 6)
     with pytest.raises(ValueError, match=r'\(4, 5\)'):
         rqi(a, np.zeros((5, 4), bool))
-
-
-def test_render_timing_report(capsys):
-    for w, h in ((320, 240), (854, 480)):
-        cam = CameraModel.default(w, h)
-        r = SilhouetteRenderer(BODY, cam)
-        p = walking_pose(0.2, x=0.0)
-        r.render(p)
-        n = 200
-        t0 = time.perf_counter()
-        for _ in range(n):
-            r.render(p)
-        full = (time.perf_counter() - t0) / n
-        roi = r.bbox(p, margin_px=2)
-        t0 = time.perf_counter()
-        for _ in range(n):
-            r.render(p, roi=roi)
-        sub = (time.perf_counter() - t0) / n
-        with capsys.disabled():
-            print(f'\nrender {w}x{h}: full {full * 1e3:.2f} ms, roi {roi[2]}x{roi[3]} {sub * 1e3:.2f} ms')
 
 
 def test_render_in_box_matches_render_with_bbox_roi():

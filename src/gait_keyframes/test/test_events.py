@@ -140,9 +140,9 @@ def test_events_exactly_once_and_alternating():
 def test_flat_topped_extremum_is_not_lost():
     """y = 100 + 5 cos(2 pi (f/14 - 0.25)): the maximum at 31.5 lies on two equal frames, 31 and 32.
 
-    Judged one call apart under slightly different drift slopes, each of the two used to lose to the
-    other: that key frame was missed, the key-frame period stayed wrong and no key frame came after
-    frame 18 while the peaks went on (13 of 204 random clean bobs failed this way).
+    Judged one call apart under slightly different drift slopes, each of the two can lose to the other
+    unless ties are handled: the key frame is then missed, the key-frame period stays wrong and no key
+    frame comes after frame 18 while the peaks go on.
     """
     det = GaitEventDetector()
     events = []
