@@ -600,3 +600,27 @@ def test_shoulder_offset_recovered_and_it_frees_the_elbow():
     fitter0, sh_rmse0, _ = runs[False]
     assert fitter0.shoulder_offset == 0.0
     assert sh_rmse0 > sh_rmse + 3.0, (sh_rmse0, sh_rmse)
+
+
+@pytest.mark.parametrize('footprints', [True, False])
+def test_prior_only_holds_every_factor_and_kappa_at_the_prior(footprints):
+    """``prior_only``: a walker with longer steps and other knee / arm factors is fitted with kappa 1 and the
+    init factors (no factor search runs), while the placement, timing and height are still estimated."""
+    walk, masks = _walk(kappa=1.15, knee_scale=1.2, shoulder_scale=1.5, elbow_scale=0.8)
+    fitter = GaitFitter(_config(walk, prior_only=True), CAM)
+    res = _run(fitter, _inputs(walk, masks, footprints=footprints))
+    assert [r.frame_index for r in res] == list(range(walk.n_frames)) and all(r.fitted for r in res)
+    assert fitter.factors == (1.0, 1.0, 1.0) and fitter.shoulder_offset == 0.0
+    assert fitter.refit() == {'knee_scale': 1.0, 'shoulder_scale': 1.0, 'elbow_scale': 1.0, 'shoulder_offset': 0.0}
+    assert all(k == 1.0 for _, k, _ in fitter.key_frame_kappas())
+    assert all(r.kappa == 1.0 and r.knee_scale == 1.0 for r in res)
+    assert fitter.stats['knee_evals'] == fitter.stats['arm_evals'] == fitter.stats['width_evals'] == 0
+    assert abs(fitter.person_height_m - 1.75) < 0.06
+    phase_err = [(r.phase - p + 0.5) % 1.0 - 0.5 for r, p in zip(res, walk.phases, strict=True)]
+    assert np.max(np.abs(phase_err)) < 0.05
+    assert np.mean(_iou(res, masks)) >= 0.7
+    # the same walk with only the factor searches off still tunes the hip from the footprints
+    if footprints:
+        untuned = GaitFitter(_config(walk, tune_factors=False), CAM)
+        _run(untuned, _inputs(walk, masks))
+        assert all(abs(k - 1.15) < 0.05 for _, k, _ in untuned.key_frame_kappas())
