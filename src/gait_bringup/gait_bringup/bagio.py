@@ -1,14 +1,20 @@
-"""MCAP rosbag2 reading and writing without rosbag2: raw CDR in and out, gait_msgs definitions embedded."""
+"""MCAP rosbag2 reading and writing without rosbag2: raw CDR in and out, gait_msgs definitions embedded.
+
+rclpy messages are written as their exact CDR encoding (:func:`serialize_cdr`).
+"""
 
 from __future__ import annotations
 
+import array
 import importlib
 import os
 import shutil
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
+from rosbags.interfaces import Nodetype
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
@@ -69,6 +75,95 @@ def typestore():
         ts.register(types)
         _TYPESTORE = ts
     return _TYPESTORE
+
+
+# Exact CDR of rclpy messages
+#
+# rclpy's serialize_message on these Jazzy wheels returns the rmw's *estimated* buffer size: bytes past
+# the end of the message (8 for a JointState with empty velocity/effort) and alignment gaps hold whatever
+# the buffer held before. Truncating its output would still leave that memory in the gaps, and finding
+# the true end means walking the message anyway. So messages are converted field by field to rosbags'
+# classes and serialised by rosbags, whose serializer sizes the buffer exactly and zeroes every gap. The
+# conversion wraps primitive arrays without copying (numpy views of the rclpy array.array / ndarray), so
+# an image's pixels are copied once, straight into the output buffer: fewer copies than rclpy's own path
+# (message -> C struct -> rmw buffer -> Python bytes).
+
+_DTYPES = {'bool': np.bool_, 'byte': np.uint8, 'char': np.uint8, 'int8': np.int8, 'uint8': np.uint8,
+           'int16': np.int16, 'uint16': np.uint16, 'int32': np.int32, 'uint32': np.uint32, 'int64': np.int64,
+           'uint64': np.uint64, 'float32': np.float32, 'float64': np.float64}
+
+_Convert = Callable[[object], object]
+_CONVERTERS: dict[str, _Convert] = {}
+
+
+def _identity(value):
+    return value
+
+
+def _byte_or_char(value):
+    # rclpy: `byte` is a length-1 bytes object, `char` an int.
+    return value[0] if isinstance(value, (bytes, bytearray)) else value
+
+
+def _primitive_array(typ: str) -> _Convert:
+    dtype = np.dtype(_DTYPES[typ])
+
+    def convert(value):
+        if isinstance(value, np.ndarray):
+            return value.astype(dtype, copy=False)
+        if isinstance(value, array.array) and value.itemsize == dtype.itemsize and typ != 'bool':
+            return np.frombuffer(value, dtype=dtype)  # a view: no copy of the data
+        if isinstance(value, (bytes, bytearray, memoryview)) and dtype.itemsize == 1:
+            return np.frombuffer(value, dtype=dtype)
+        if typ == 'byte':  # a list of length-1 bytes objects
+            return np.frombuffer(b''.join(value), dtype=dtype)
+        return np.asarray(value, dtype=dtype)
+    return convert
+
+
+def _field_converter(ts, desc) -> _Convert:
+    kind = desc[0]
+    if kind == Nodetype.BASE:
+        typ = desc[1][0]
+        if typ in ('byte', 'char'):
+            return _byte_or_char
+        return _identity  # bool, int, float, str
+    if kind == Nodetype.NAME:
+        typename = desc[1]
+        return lambda value: _converter(ts, typename)(value)
+    sub = desc[1][0]  # ARRAY (subdesc, length) or SEQUENCE (subdesc, max length)
+    if sub[0] == Nodetype.BASE:
+        if sub[1][0] in ('string', 'wstring'):
+            return list
+        return _primitive_array(sub[1][0])
+    item = _field_converter(ts, sub)
+    return lambda value: [item(v) for v in value]
+
+
+def _converter(ts, typename: str) -> _Convert:
+    """rclpy message of ``typename`` -> the equivalent rosbags message (built once per type)."""
+    conv = _CONVERTERS.get(typename)
+    if conv is None:
+        try:
+            cls = ts.types[typename]
+            _, fields = ts.fielddefs[typename]
+        except KeyError:
+            msg = f'message type {typename!r} is not in the typestore; it cannot be written to a bag'
+            raise BagError(msg) from None
+        parts = [(name, _field_converter(ts, desc)) for name, desc in fields]
+
+        def conv(msg, cls=cls, parts=parts):
+            return cls(**{name: f(getattr(msg, name)) for name, f in parts})
+
+        _CONVERTERS[typename] = conv
+    return conv
+
+
+def serialize_cdr(msg, msgtype: str | None = None) -> memoryview:
+    """The exact CDR encoding of an rclpy message (4-byte header + payload, nothing after its last byte)."""
+    ts = typestore()
+    msgtype = msgtype or msgtype_of(msg)
+    return ts.serialize_cdr(_converter(ts, msgtype)(msg), msgtype, little_endian=True)
 
 
 def ros_message_class(msgtype: str):
@@ -195,10 +290,9 @@ class BagWriter:
         self.counts[topic] = self.counts.get(topic, 0) + 1
 
     def write_ros(self, topic: str, msg, t_ns: int) -> None:
-        """Append an rclpy message."""
-        from rclpy.serialization import serialize_message
-
-        self.write(topic, msgtype_of(msg), t_ns, serialize_message(msg))
+        """Append an rclpy message, as its exact CDR encoding (:func:`serialize_cdr`)."""
+        msgtype = msgtype_of(msg)
+        self.write(topic, msgtype, t_ns, serialize_cdr(msg, msgtype))
 
 
 def msgtype_of(msg) -> str:
