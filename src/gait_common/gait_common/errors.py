@@ -15,5 +15,8 @@ class ImageError(GaitError):
         self.detail = detail
 
 
-class ConfigError(GaitError):
-    """A parameter value is out of range; the message names it."""
+class ConfigError(GaitError, ValueError):
+    """A parameter value is out of range or of the wrong type, or a parameter name is unknown; the message names it.
+
+    A ``ValueError`` too, so that model objects validated like configs (superquadrics, body shapes) keep raising one.
+    """

@@ -13,7 +13,7 @@ A config class declares its limits beside its defaults::
             # cross-field rules that a Range cannot express follow here
 
 :func:`validate` checks every field's type (``bool``, ``int``, ``float``, ``str``, ``tuple[...]``; an int is
-accepted for a float and converted, nothing else is coerced), its :class:`Range` (element-wise for tuples) and
+accepted for a float and converted, a list for a tuple; nothing else is coerced), its :class:`Range` (element-wise for tuples) and
 its choices. :func:`field_range` and :func:`field_choices` expose the limits to ROS parameter descriptors and the
 parameter docs; :func:`check_keys` refuses unknown parameter names, naming the nearest valid one.
 """
@@ -26,8 +26,10 @@ import math
 import numbers
 import types
 import typing
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from typing import Any
+
+import numpy as np
 
 from gait_common.errors import ConfigError
 
@@ -79,8 +81,13 @@ class Range:
 
 def ranged(default: Any, lo: float | None = None, hi: float | None = None, *,
            lo_open: bool = False, hi_open: bool = False) -> Any:
-    """A dataclass field with ``default`` whose value (each element, for a tuple) must lie in the given range."""
+    """A dataclass field with ``default`` whose value (each element, for a tuple) must lie in the given range.
+
+    ``default`` may be ``dataclasses.MISSING`` for a field the caller must give.
+    """
     rng = Range(lo, hi, lo_open, hi_open)
+    if default is dataclasses.MISSING:
+        return dataclasses.field(metadata={RANGE_KEY: rng})
     for v in default if isinstance(default, tuple) else (default,):
         if not rng.contains(v):
             msg = f'default {default!r} is outside its range {rng.describe()}'
@@ -115,66 +122,89 @@ def field_choices(cls: Any, name: str) -> tuple[str, ...] | None:
     return _field(cls, name).metadata.get(CHOICES_KEY)
 
 
-_HINTS: dict[type, dict[str, Any]] = {}
-
-
-def _hints(cls: type) -> dict[str, Any]:
-    if cls not in _HINTS:
-        _HINTS[cls] = typing.get_type_hints(cls)
-    return _HINTS[cls]
+#: ``conv(value) -> (ok, value to store)`` for one annotation.
+_Conv = Callable[[Any], tuple[bool, Any]]
 
 
 def _type_name(typ: Any) -> str:
     return getattr(typ, '__name__', None) or str(typ).replace('typing.', '')
 
 
-def _check_type(value: Any, typ: Any) -> tuple[bool, Any]:
-    """``(ok, value)``: whether ``value`` fits the annotation ``typ``, and the value to store (int -> float)."""
+def _conv_bool(v: Any) -> tuple[bool, Any]:
+    if v is True or v is False:
+        return True, v
+    if isinstance(v, np.bool_):
+        return True, bool(v)
+    return False, v
+
+
+def _conv_int(v: Any) -> tuple[bool, Any]:
+    t = type(v)
+    if t is int:
+        return True, v
+    if t is not bool and isinstance(v, numbers.Integral):
+        return True, int(v)
+    return False, v
+
+
+def _conv_float(v: Any) -> tuple[bool, Any]:
+    t = type(v)
+    if t is float:
+        return math.isfinite(v), v
+    if t is not bool and t is not np.bool_ and isinstance(v, numbers.Real):
+        f = float(v)
+        return math.isfinite(f), f
+    return False, v
+
+
+def _conv_str(v: Any) -> tuple[bool, Any]:
+    return isinstance(v, str), v
+
+
+def _conv_any(v: Any) -> tuple[bool, Any]:
+    return True, v
+
+
+def _converter(typ: Any) -> _Conv:
+    """The checker of annotation ``typ``; annotations other than bool/int/float/str/tuple/None/unions pass."""
     origin = typing.get_origin(typ)
     if origin is typing.Union or origin is types.UnionType:
-        for arg in typing.get_args(typ):
-            ok, v = _check_type(value, arg)
-            if ok:
-                return True, v
-        return False, value
+        convs = tuple(_converter(a) for a in typing.get_args(typ))
+
+        def conv_union(v: Any) -> tuple[bool, Any]:
+            for c in convs:
+                ok, s = c(v)
+                if ok:
+                    return True, s
+            return False, v
+        return conv_union
     if typ is type(None):
-        return value is None, value
-    if typ is bool:
-        return isinstance(value, (bool, _np_bool())), bool(value) if isinstance(value, _np_bool()) else value
-    if typ is int:
-        if isinstance(value, bool) or not isinstance(value, numbers.Integral):
-            return False, value
-        return True, int(value)
-    if typ is float:
-        if isinstance(value, bool) or not isinstance(value, numbers.Real):
-            return False, value
-        return math.isfinite(value), float(value)
-    if typ is str:
-        return isinstance(value, str), value
+        return lambda v: (v is None, v)
+    simple = {bool: _conv_bool, int: _conv_int, float: _conv_float, str: _conv_str}
+    if typ in simple:
+        return simple[typ]
     if origin is tuple:
-        if not isinstance(value, tuple):
-            return False, value
         args = typing.get_args(typ)
-        if len(args) == 2 and args[1] is Ellipsis:
-            args = (args[0],) * len(value)
-        elif args and len(args) != len(value):
-            return False, value
-        out = []
-        for v, a in zip(value, args, strict=False):
-            ok, v2 = _check_type(v, a)
-            if not ok:
-                return False, value
-            out.append(v2)
-        return True, tuple(out) if args else value
-    return True, value  # other annotations (arrays, nested dataclasses, dicts) are the class's own business
+        variadic = len(args) == 2 and args[1] is Ellipsis
+        elems = tuple(_converter(a) for a in (args[:1] if variadic else args))
 
-
-def _np_bool() -> type:
-    try:
-        import numpy as np
-    except ImportError:  # pragma: no cover - numpy is a dependency of every gait package
-        return bool
-    return np.bool_
+        def conv_tuple(v: Any) -> tuple[bool, Any]:
+            seq = tuple(v) if isinstance(v, list) else v  # a YAML/ROS sequence; the frozen config holds a tuple
+            if not isinstance(seq, tuple):
+                return False, v
+            if not elems:
+                return True, seq
+            if not variadic and len(seq) != len(elems):
+                return False, v
+            out = []
+            for i, x in enumerate(seq):
+                ok, s = elems[0 if variadic else i](x)
+                if not ok:
+                    return False, v
+                out.append(s)
+            return True, tuple(out)
+        return conv_tuple
+    return _conv_any  # arrays, nested dataclasses, dicts: the class's own business
 
 
 def _expected(typ: Any, rng: Range | None, opts: tuple[str, ...] | None) -> str:
@@ -199,30 +229,58 @@ def _expected(typ: Any, rng: Range | None, opts: tuple[str, ...] | None) -> str:
     return what if rng is None else f'{what} in {rng.describe()}'
 
 
+def _range_test(rng: Range) -> Callable[[Any], bool]:
+    """A fast membership test of ``rng`` for an already type-checked (finite) number."""
+    lo = -math.inf if rng.lo is None else rng.lo
+    hi = math.inf if rng.hi is None else rng.hi
+    if rng.lo_open and rng.hi_open:
+        return lambda v: lo < v < hi
+    if rng.lo_open:
+        return lambda v: lo < v <= hi
+    if rng.hi_open:
+        return lambda v: lo <= v < hi
+    return lambda v: lo <= v <= hi
+
+
+#: Per field: name, annotation, converter, range test (None: no range), choices (None: any), range.
+_Rule = tuple[str, Any, _Conv, Callable[[Any], bool] | None, tuple[str, ...] | None, Range | None]
+_PLANS: dict[type, tuple[_Rule, ...]] = {}
+
+
+def _plan(cls: type) -> tuple[_Rule, ...]:
+    plan = _PLANS.get(cls)
+    if plan is None:
+        hints = typing.get_type_hints(cls)
+        rules = []
+        for f in dataclasses.fields(cls):
+            if not f.init:
+                continue
+            typ = hints.get(f.name, Any)
+            rng = f.metadata.get(RANGE_KEY)
+            rules.append((f.name, typ, _converter(typ), None if rng is None else _range_test(rng),
+                          f.metadata.get(CHOICES_KEY), rng))
+        plan = _PLANS[cls] = tuple(rules)
+    return plan
+
+
 def validate(obj: Any) -> None:
     """Check every init field of config dataclass instance ``obj``; raise :class:`ConfigError` on the first bad one.
 
-    Ints given for float fields are stored as floats (also on frozen instances), numpy scalars as Python ones.
+    Ints given for float fields are stored as floats, lists for tuple fields as tuples, numpy scalars as Python
+    ones (also on frozen instances).
     """
-    cls = type(obj)
-    hints = _hints(cls)
-    for f in dataclasses.fields(obj):
-        if not f.init:
-            continue
-        value = getattr(obj, f.name)
-        typ = hints.get(f.name, Any)
-        rng: Range | None = f.metadata.get(RANGE_KEY)
-        opts: tuple[str, ...] | None = f.metadata.get(CHOICES_KEY)
-        ok, stored = _check_type(value, typ)
+    for name, typ, conv, in_range, opts, rng in _plan(type(obj)):
+        value = getattr(obj, name)
+        ok, stored = conv(value)
         if ok and opts is not None:
             ok = stored in opts
-        if ok and rng is not None:
-            ok = all(rng.contains(v) for v in (stored if isinstance(stored, tuple) else (stored,)))
+        if ok and in_range is not None:
+            ok = all(in_range(x) for x in stored) if type(stored) is tuple else in_range(stored)
         if not ok:
-            msg = f'{cls.__name__}.{f.name} must be {_expected(typ, rng, opts)}, got {value!r}'
+            msg = f'{type(obj).__name__}.{name} must be {_expected(typ, rng, opts)}, got {value!r}'
             raise ConfigError(msg)
         if stored is not value:
-            object.__setattr__(obj, f.name, stored)
+            object.__setattr__(obj, name, stored)
 
 
 def check_keys(cls_or_names: Any, keys: Iterable[str], *, where: str) -> None:
