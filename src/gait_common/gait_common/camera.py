@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import MISSING, dataclass, field
 
 import numpy as np
 
 from gait_common.errors import ConfigError
+from gait_common.validate import ranged, validate
 
 #: Focal length of the documented default camera, as a multiple of the image width (about 45 deg FOV).
 DEFAULT_FOCAL_PER_WIDTH = 1.2
@@ -36,30 +37,22 @@ class CameraModel:
     """
 
     K: np.ndarray
-    width: int
-    height: int
-    height_m: float = DEFAULT_CAMERA_HEIGHT_M
-    pitch_rad: float = 0.0
+    width: int = ranged(MISSING, 1)
+    height: int = ranged(MISSING, 1)
+    height_m: float = ranged(DEFAULT_CAMERA_HEIGHT_M, 0.0, lo_open=True)
+    pitch_rad: float = ranged(0.0, -math.pi / 2, math.pi / 2, lo_open=True, hi_open=True)
     R_cw: np.ndarray = field(init=False, repr=False, compare=False)
     t_cw: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
+        validate(self)
         K = np.asarray(self.K, dtype=float).reshape(3, 3)
         fx, fy = K[0, 0], K[1, 1]
         if not (math.isfinite(fx) and math.isfinite(fy) and fx > 0 and fy > 0):
-            msg = f'camera focal lengths must be finite and > 0, got fx={fx}, fy={fy}'
+            msg = f'CameraModel.K focal lengths must be finite and > 0, got fx={fx}, fy={fy}'
             raise ConfigError(msg)
-        if not (np.all(np.isfinite(K))):
-            msg = f'camera matrix must be finite, got {K.tolist()}'
-            raise ConfigError(msg)
-        if self.width <= 0 or self.height <= 0:
-            msg = f'camera image size must be positive, got {self.width}x{self.height}'
-            raise ConfigError(msg)
-        if not (math.isfinite(self.height_m) and self.height_m > 0):
-            msg = f'camera_height_m must be > 0, got {self.height_m}'
-            raise ConfigError(msg)
-        if not (math.isfinite(self.pitch_rad) and abs(self.pitch_rad) < math.pi / 2):
-            msg = f'camera_pitch_rad must be in (-pi/2, pi/2), got {self.pitch_rad}'
+        if not np.all(np.isfinite(K)):
+            msg = f'CameraModel.K must be finite, got {K.tolist()}'
             raise ConfigError(msg)
         object.__setattr__(self, 'K', K)
         # World -> camera for a level camera: x_c = x_w, y_c = -z_w, z_c = y_w; then pitch down.

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gait_common.errors import ConfigError
+from gait_common.validate import ranged, validate
 
 OK = 'ok'
 DUPLICATE = 'duplicate_stamp'
@@ -21,12 +21,10 @@ class StampCheckConfig:
     again, a simulated clock reset): the stream restarts. A smaller step back is an out-of-order frame and
     is skipped."""
 
-    clock_jump_ns: int = 1_000_000_000
+    clock_jump_ns: int = ranged(1_000_000_000, 0, lo_open=True)
 
     def __post_init__(self) -> None:
-        if self.clock_jump_ns <= 0:
-            msg = f'clock_jump_ns must be > 0, got {self.clock_jump_ns}'
-            raise ConfigError(msg)
+        validate(self)
 
 
 class StampCheck:

@@ -6,7 +6,7 @@ from collections import OrderedDict, deque
 from dataclasses import dataclass
 from typing import Any
 
-from gait_common.errors import ConfigError
+from gait_common.validate import ranged, validate
 
 
 @dataclass(frozen=True)
@@ -21,20 +21,12 @@ class SyncConfig:
     The rule depends only on the order of the messages, so a live node and the offline path agree.
     """
 
-    window_ns: int = 100_000_000
-    max_pending: int = 30
-    max_masks: int = 120
+    window_ns: int = ranged(100_000_000, 0)
+    max_pending: int = ranged(30, 1)
+    max_masks: int = ranged(120, 1)
 
     def __post_init__(self) -> None:
-        if self.window_ns < 0:
-            msg = f'sync window must be >= 0 ns, got {self.window_ns}'
-            raise ConfigError(msg)
-        if self.max_pending < 1:
-            msg = f'sync max_pending must be >= 1, got {self.max_pending}'
-            raise ConfigError(msg)
-        if self.max_masks < 1:
-            msg = f'sync max_masks must be >= 1, got {self.max_masks}'
-            raise ConfigError(msg)
+        validate(self)
 
 
 class StampSync:

@@ -59,9 +59,9 @@ def test_bad_focal_length_is_refused(f):
 
 def test_bad_height_and_size_are_refused():
     K = CameraModel.default(320, 240).K
-    with pytest.raises(ConfigError, match='camera_height_m'):
+    with pytest.raises(ConfigError, match=r'CameraModel.height_m must be a finite number in \(0, inf\), got 0.0'):
         CameraModel(K, 320, 240, height_m=0.0)
-    with pytest.raises(ConfigError, match='size'):
+    with pytest.raises(ConfigError, match=r'CameraModel.width must be an int in \[1, inf\), got 0'):
         CameraModel(K, 0, 240)
 
 

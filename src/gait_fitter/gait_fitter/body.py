@@ -36,9 +36,11 @@ with the forearms (no wrist DOF); the feet are kept level with the floor (an imp
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import MISSING, dataclass, field, replace
 
 import numpy as np
+
+from gait_common.validate import choice, ranged, validate
 
 #: The 16 body parts; the label id of a part in :meth:`SilhouetteRenderer.render_labels` is index + 1.
 PART_NAMES = (
@@ -79,30 +81,16 @@ class Superquadric:
         Linear tapering of the x and z extents along y, in [-1, 1].
     """
 
-    a1: float
-    a2: float
-    a3: float
-    e1: float = 1.0
-    e2: float = 1.0
-    t1: float = 0.0
-    t3: float = 0.0
+    a1: float = ranged(MISSING, 0.0, lo_open=True)
+    a2: float = ranged(MISSING, 0.0, lo_open=True)
+    a3: float = ranged(MISSING, 0.0, lo_open=True)
+    e1: float = ranged(1.0, 0.0, 2.0, lo_open=True)
+    e2: float = ranged(1.0, 0.0, 2.0, lo_open=True)
+    t1: float = ranged(0.0, -1.0, 1.0)
+    t3: float = ranged(0.0, -1.0, 1.0)
 
     def __post_init__(self) -> None:
-        for name in ('a1', 'a2', 'a3'):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v > 0):
-                msg = f'superquadric {name} must be finite and > 0, got {v}'
-                raise ValueError(msg)
-        for name in ('e1', 'e2'):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and 0 < v <= 2):
-                msg = f'superquadric {name} must be in (0, 2], got {v}'
-                raise ValueError(msg)
-        for name in ('t1', 't3'):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and -1 <= v <= 1):
-                msg = f'superquadric taper {name} must be in [-1, 1], got {v}'
-                raise ValueError(msg)
+        validate(self)
 
     def surface_points(self, n_theta: int = 9, n_phi: int = 16) -> np.ndarray:
         """Points on the surface, in the part frame.
@@ -195,18 +183,18 @@ class Part:
     segment: str
     shape: Superquadric
     centre: tuple[float, float, float]
-    axis: str = 'up'
+    axis: str = choice('up', ('up', 'forward'))
+
+    def __post_init__(self) -> None:
+        validate(self)
 
     def mount(self) -> np.ndarray:
         """Part frame -> segment frame, ``(4, 4)``."""
         T = np.eye(4)
         if self.axis == 'up':
             T[:3, :3] = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
-        elif self.axis == 'forward':
-            T[:3, :3] = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]])
         else:
-            msg = f"part axis must be 'up' or 'forward', got {self.axis!r}"
-            raise ValueError(msg)
+            T[:3, :3] = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]])
         T[:3, 3] = self.centre
         return T
 
@@ -254,23 +242,24 @@ class BodyShape:
         The 16 parts in :data:`PART_NAMES` order.
     """
 
-    height_m: float
-    thigh_m: float
-    shank_m: float
-    ankle_height_m: float
-    foot_length_m: float
-    heel_m: float
-    upper_arm_m: float
-    forearm_m: float
-    hand_m: float
-    hip_width_m: float
-    shoulder_width_m: float
-    torso_length_m: float
-    neck_m: float
-    head_m: float
+    height_m: float = ranged(MISSING, 0.0, lo_open=True)
+    thigh_m: float = ranged(MISSING, 0.0, lo_open=True)
+    shank_m: float = ranged(MISSING, 0.0, lo_open=True)
+    ankle_height_m: float = ranged(MISSING, 0.0, lo_open=True)
+    foot_length_m: float = ranged(MISSING, 0.0, lo_open=True)
+    heel_m: float = ranged(MISSING, 0.0, lo_open=True)
+    upper_arm_m: float = ranged(MISSING, 0.0, lo_open=True)
+    forearm_m: float = ranged(MISSING, 0.0, lo_open=True)
+    hand_m: float = ranged(MISSING, 0.0, lo_open=True)
+    hip_width_m: float = ranged(MISSING, 0.0, lo_open=True)
+    shoulder_width_m: float = ranged(MISSING, 0.0, lo_open=True)
+    torso_length_m: float = ranged(MISSING, 0.0, lo_open=True)
+    neck_m: float = ranged(MISSING, 0.0, lo_open=True)
+    head_m: float = ranged(MISSING, 0.0, lo_open=True)
     parts: tuple[Part, ...] = field(repr=False)
 
     def __post_init__(self) -> None:
+        validate(self)
         names = tuple(p.name for p in self.parts)
         if names != PART_NAMES:
             msg = f'body parts must be {PART_NAMES}, got {names}'

@@ -24,6 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
+from gait_common.errors import ConfigError
+from gait_common.validate import validate
 from gait_fitter.body import BodyShape
 from gait_fitter.kinematics import ANGLE_NAMES, step_length
 
@@ -70,10 +72,14 @@ class MotionModel:
     provenance: dict = field(default_factory=dict, compare=False, repr=False)
 
     def __post_init__(self) -> None:
+        validate(self)
         c = np.asarray(self.coefficients, dtype=float)
         if c.ndim != 2 or c.shape[0] != 4 or c.shape[1] % 2 != 1:
-            msg = f'coefficients must have shape (4, 2K + 1), got {c.shape}'
-            raise ValueError(msg)
+            msg = f'MotionModel.coefficients must have shape (4, 2K + 1), got {c.shape}'
+            raise ConfigError(msg)
+        if not np.all(np.isfinite(c)):
+            msg = 'MotionModel.coefficients must be finite'
+            raise ConfigError(msg)
         c = c.copy()
         c.setflags(write=False)
         object.__setattr__(self, 'coefficients', c)

@@ -47,8 +47,8 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from gait_common.config import check_int as _check_int
 from gait_common.errors import ConfigError
+from gait_common.validate import ranged, validate
 
 #: Event kinds.
 KEY_FRAME = 'key_frame'
@@ -56,14 +56,6 @@ PEAK = 'peak'
 
 #: MAD -> std for Gaussian noise.
 _MAD_TO_SIGMA = 1.4826
-
-
-def _check_float(name: str, value, lo: float, *, strict: bool = False) -> None:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
-        raise ConfigError(f'{name} must be a number, got {value!r}')
-    if not math.isfinite(value) or value < lo or (strict and value == lo):
-        op = '>' if strict else '>='
-        raise ConfigError(f'{name} must be finite and {op} {lo}, got {value}')
 
 
 @dataclass(frozen=True)
@@ -101,41 +93,33 @@ class EventConfig:
         At most ``min_separation_frames // 2``.
     """
 
-    smooth_window_frames: int = 7
-    smooth_polyorder: int = 2
-    min_separation_frames: int = 5
-    confirm_window_frames: int = 7
-    min_prominence_px: float = 1.0
-    noise_factor: float = 4.0
-    detrend_window_frames: int = 48
-    max_gap_frames: int = 10
-    cadence_window: int = 8
-    refine_max_frames: int = 2
+    smooth_window_frames: int = ranged(7, 1, 101)
+    smooth_polyorder: int = ranged(2, 0, 5)
+    min_separation_frames: int = ranged(5, 2, 200)
+    confirm_window_frames: int = ranged(7, 1, 200)
+    min_prominence_px: float = ranged(1.0, 0.0)
+    noise_factor: float = ranged(4.0, 0.0)
+    detrend_window_frames: int = ranged(48, 0, 10000)
+    max_gap_frames: int = ranged(10, 1, 10000)
+    cadence_window: int = ranged(8, 1, 1000)
+    refine_max_frames: int = ranged(2, 0, 100)
 
     def __post_init__(self) -> None:
-        _check_int('smooth_window_frames', self.smooth_window_frames, 1, 101)
-        if self.smooth_window_frames % 2 != 1:
-            raise ConfigError(f'smooth_window_frames must be odd, got {self.smooth_window_frames}')
-        _check_int('smooth_polyorder', self.smooth_polyorder, 0, 5)
-        if self.smooth_window_frames > 1 and self.smooth_polyorder > self.smooth_window_frames - 2:
-            msg = (f'smooth_polyorder must be <= smooth_window_frames - 2 = {self.smooth_window_frames - 2},'
-                   f' got {self.smooth_polyorder}')
-            raise ConfigError(msg)
-        _check_int('min_separation_frames', self.min_separation_frames, 2, 200)
-        _check_int('confirm_window_frames', self.confirm_window_frames, 1, 200)
-        if self.confirm_window_frames < self.min_separation_frames - 1:
-            msg = (f'confirm_window_frames must be >= min_separation_frames - 1 = '
-                   f'{self.min_separation_frames - 1}, got {self.confirm_window_frames}')
-            raise ConfigError(msg)
-        _check_float('min_prominence_px', self.min_prominence_px, 0.0)
-        _check_float('noise_factor', self.noise_factor, 0.0)
-        _check_int('detrend_window_frames', self.detrend_window_frames, 0, 10000)
-        if 0 < self.detrend_window_frames < 3:
-            msg = f'detrend_window_frames must be 0 (off) or >= 3, got {self.detrend_window_frames}'
-            raise ConfigError(msg)
-        _check_int('max_gap_frames', self.max_gap_frames, 1, 10000)
-        _check_int('cadence_window', self.cadence_window, 1, 1000)
-        _check_int('refine_max_frames', self.refine_max_frames, 0, self.min_separation_frames // 2)
+        validate(self)
+        rules = (
+            ('smooth_window_frames', self.smooth_window_frames % 2 == 1, 'odd'),
+            ('smooth_polyorder', self.smooth_window_frames == 1 or self.smooth_polyorder <= self.smooth_window_frames - 2,
+             f'<= smooth_window_frames - 2 = {self.smooth_window_frames - 2}'),
+            ('confirm_window_frames', self.confirm_window_frames >= self.min_separation_frames - 1,
+             f'>= min_separation_frames - 1 = {self.min_separation_frames - 1}'),
+            ('detrend_window_frames', not 0 < self.detrend_window_frames < 3, '0 (off) or >= 3'),
+            ('refine_max_frames', self.refine_max_frames <= self.min_separation_frames // 2,
+             f'<= min_separation_frames // 2 = {self.min_separation_frames // 2}'),
+        )
+        for name, ok, expected in rules:
+            if not ok:
+                msg = f'EventConfig.{name} must be {expected}, got {getattr(self, name)}'
+                raise ConfigError(msg)
 
     @property
     def lag_frames(self) -> int:

@@ -44,19 +44,9 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from gait_common.config import check_int as _check_int
 from gait_common.errors import ConfigError
+from gait_common.validate import ranged, validate
 from gait_keyframes.events import PEAK, GaitEvent
-
-
-def _check_float(name: str, value, lo: float, hi: float | None = None, *, strict_lo: bool = False) -> None:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ConfigError(f'{name} must be a number, got {value!r}')
-    if (not math.isfinite(value) or value < lo or (strict_lo and value == lo)
-            or (hi is not None and value > hi)):
-        op = '>' if strict_lo else '>='
-        rng = f'{op} {lo}' if hi is None else f'{op} {lo} and <= {hi}'
-        raise ConfigError(f'{name} must be finite and {rng}, got {value}')
 
 
 @dataclass(frozen=True)
@@ -84,29 +74,22 @@ class FootprintConfig:
         Cap on the foot-region boundary points kept per frame (evenly subsampled beyond it).
     """
 
-    min_static_frames: int = 3
-    peak_window_frames: int = 3
-    foot_region_fraction: float = 0.15
-    static_tolerance_px: float = 1.0
-    cluster_gap_px: float = 6.0
-    contact_band_px: float = 3.0
-    buffer_frames: int = 40
-    max_points_per_frame: int = 4000
+    min_static_frames: int = ranged(3, 1, 100)
+    peak_window_frames: int = ranged(3, 0, 100)
+    foot_region_fraction: float = ranged(0.15, 0.0, 1.0, lo_open=True)
+    static_tolerance_px: float = ranged(1.0, 0.0, 100.0)
+    cluster_gap_px: float = ranged(6.0, 0.0, 10000.0)
+    contact_band_px: float = ranged(3.0, 0.0, 10000.0)
+    buffer_frames: int = ranged(40, 1, 100000)
+    max_points_per_frame: int = ranged(4000, 1, 10**7)
 
     def __post_init__(self) -> None:
-        _check_int('min_static_frames', self.min_static_frames, 1, 100)
-        _check_int('peak_window_frames', self.peak_window_frames, 0, 100)
-        _check_float('foot_region_fraction', self.foot_region_fraction, 0.0, 1.0, strict_lo=True)
-        _check_float('static_tolerance_px', self.static_tolerance_px, 0.0, 100.0)
-        _check_float('cluster_gap_px', self.cluster_gap_px, 0.0, 10000.0)
-        _check_float('contact_band_px', self.contact_band_px, 0.0, 10000.0)
-        _check_int('buffer_frames', self.buffer_frames, 1, 100000)
+        validate(self)
         need = 2 * self.peak_window_frames + self.min_static_frames
         if self.buffer_frames < need:
-            msg = (f'buffer_frames must be >= 2 * peak_window_frames + min_static_frames = {need}, '
+            msg = (f'FootprintConfig.buffer_frames must be >= 2 * peak_window_frames + min_static_frames = {need}, '
                    f'got {self.buffer_frames}')
             raise ConfigError(msg)
-        _check_int('max_points_per_frame', self.max_points_per_frame, 1, 10**7)
 
 
 @dataclass(frozen=True)

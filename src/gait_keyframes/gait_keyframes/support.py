@@ -17,6 +17,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from gait_common.errors import ConfigError
+from gait_common.validate import ranged, validate
 from gait_keyframes.events import GaitEvent
 
 
@@ -34,19 +35,15 @@ class SupportConfig:
         Frames of feet-spread values kept (bounded); must cover the confirmation lag plus the window.
     """
 
-    window_frames: int = 3
-    foot_region_fraction: float = 0.15
-    history_frames: int = 64
+    window_frames: int = ranged(3, 0, 10)
+    foot_region_fraction: float = ranged(0.15, 0.0, 0.5, lo_open=True)
+    history_frames: int = ranged(64, 1, 100000)
 
     def __post_init__(self) -> None:
-        if not (isinstance(self.window_frames, int) and 0 <= self.window_frames <= 10):
-            msg = f'window_frames must be an int in [0, 10], got {self.window_frames!r}'
-            raise ConfigError(msg)
-        if not (0.0 < self.foot_region_fraction <= 0.5):
-            msg = f'foot_region_fraction must be in (0, 0.5], got {self.foot_region_fraction!r}'
-            raise ConfigError(msg)
-        if not (isinstance(self.history_frames, int) and self.history_frames >= 2 * self.window_frames + 1):
-            msg = f'history_frames must be an int >= 2 * window_frames + 1, got {self.history_frames!r}'
+        validate(self)
+        if self.history_frames < 2 * self.window_frames + 1:
+            msg = (f'SupportConfig.history_frames must be >= 2 * window_frames + 1 = {2 * self.window_frames + 1}, '
+                   f'got {self.history_frames}')
             raise ConfigError(msg)
 
 

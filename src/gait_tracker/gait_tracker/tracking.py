@@ -55,22 +55,12 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from gait_common.config import check_int as _check_int
 from gait_common.errors import ConfigError
+from gait_common.validate import choice, ranged, validate
 
 #: Trajectory modes.
 MODE_MERGE = 'merge'
 MODE_SINGLE = 'single'
-
-
-def _check_float(name: str, value, lo: float, hi: float | None = None, *, strict_lo: bool = False) -> None:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ConfigError(f'{name} must be a number, got {value!r}')
-    bad = not math.isfinite(value) or value < lo or (strict_lo and value == lo) or (hi is not None and value > hi)
-    if bad:
-        op = '>' if strict_lo else '>='
-        rng = f'{op} {lo}' if hi is None else f'in {"(" if strict_lo else "["}{lo}, {hi}]'
-        raise ConfigError(f'{name} must be finite and {rng}, got {value}')
 
 
 @dataclass(frozen=True)
@@ -142,71 +132,41 @@ class TrackerConfig:
         resolution.
     """
 
-    gradient_sigma_px: float = 1.0
-    window_px: int = 5
-    min_singular: float = 0.05
-    min_singular_abs: float = 1e-5
-    tiles: tuple[int, int] = (2, 2)
-    max_corners_per_tile: int = 150
-    min_distance_px: float = 5.0
-    mask_dilate_px: int = 5
-    max_background_corners: int = 100
-    background_min_distance_px: float = 12.0
-    redetect_fraction: float = 0.7
-    redetect_min_tracks: int = 20
-    klt_window_px: int = 15
-    klt_levels: int = 3
-    klt_iterations: int = 30
-    fb_max_px: float = 1.0
-    static_frames: int = 4
-    static_px: float = 1.0
+    gradient_sigma_px: float = ranged(1.0, 0.3, 10.0)
+    window_px: int = ranged(5, 1, 31)
+    min_singular: float = ranged(0.05, 0.0, 1.0)
+    min_singular_abs: float = ranged(1e-5, 0.0)
+    tiles: tuple[int, int] = ranged((2, 2), 1, 64)
+    max_corners_per_tile: int = ranged(150, 1, 100000)
+    min_distance_px: float = ranged(5.0, 0.0, 1000.0)
+    mask_dilate_px: int = ranged(5, 0, 1000)
+    max_background_corners: int = ranged(100, 0, 100000)
+    background_min_distance_px: float = ranged(12.0, 0.0, 1000.0)
+    redetect_fraction: float = ranged(0.7, 0.0, 1.0)
+    redetect_min_tracks: int = ranged(20, 0, 100000)
+    klt_window_px: int = ranged(15, 3, 101)
+    klt_levels: int = ranged(3, 0, 8)
+    klt_iterations: int = ranged(30, 1, 1000)
+    fb_max_px: float = ranged(1.0, 0.0, lo_open=True)
+    static_frames: int = ranged(4, 1, 1000)
+    static_px: float = ranged(1.0, 0.0)
     stabilize: bool = True
-    ransac_px: float = 1.0
-    min_background_points: int = 12
-    still_px: float = 0.1
-    head_fraction: float = 0.25
-    mode: str = MODE_MERGE
-    max_height_px: int = 360
+    ransac_px: float = ranged(1.0, 0.0, lo_open=True)
+    min_background_points: int = ranged(12, 4, 100000)
+    still_px: float = ranged(0.1, 0.0)
+    head_fraction: float = ranged(0.25, 0.0, 1.0, lo_open=True)
+    mode: str = choice(MODE_MERGE, (MODE_MERGE, MODE_SINGLE))
+    max_height_px: int = ranged(360, 0, 100000)
 
     def __post_init__(self) -> None:
-        _check_float('gradient_sigma_px', self.gradient_sigma_px, 0.3, 10.0)
-        _check_int('window_px', self.window_px, 1, 31)
-        if self.window_px % 2 != 1:
-            raise ConfigError(f'window_px must be odd, got {self.window_px}')
-        _check_float('min_singular', self.min_singular, 0.0, 1.0)
-        _check_float('min_singular_abs', self.min_singular_abs, 0.0)
-        tiles = self.tiles
-        if (not isinstance(tiles, (tuple, list)) or len(tiles) != 2
-                or any(isinstance(t, bool) or not isinstance(t, (int, np.integer)) or t < 1 or t > 64
-                       for t in tiles)):
-            raise ConfigError(f'tiles must be two ints (rows, cols) in [1, 64], got {tiles!r}')
-        object.__setattr__(self, 'tiles', (int(tiles[0]), int(tiles[1])))
-        _check_int('max_corners_per_tile', self.max_corners_per_tile, 1, 100000)
-        _check_float('min_distance_px', self.min_distance_px, 0.0, 1000.0)
-        _check_int('mask_dilate_px', self.mask_dilate_px, 0, 1000)
-        _check_int('max_background_corners', self.max_background_corners, 0, 100000)
-        _check_float('background_min_distance_px', self.background_min_distance_px, 0.0, 1000.0)
-        _check_float('redetect_fraction', self.redetect_fraction, 0.0, 1.0)
-        _check_int('redetect_min_tracks', self.redetect_min_tracks, 0, 100000)
-        _check_int('klt_window_px', self.klt_window_px, 3, 101)
-        if self.klt_window_px % 2 != 1:
-            raise ConfigError(f'klt_window_px must be odd, got {self.klt_window_px}')
-        _check_int('klt_levels', self.klt_levels, 0, 8)
-        _check_int('klt_iterations', self.klt_iterations, 1, 1000)
-        _check_float('fb_max_px', self.fb_max_px, 0.0, strict_lo=True)
-        _check_int('static_frames', self.static_frames, 1, 1000)
-        _check_float('static_px', self.static_px, 0.0)
-        if not isinstance(self.stabilize, (bool, np.bool_)):
-            raise ConfigError(f'stabilize must be a bool, got {self.stabilize!r}')
-        _check_float('ransac_px', self.ransac_px, 0.0, strict_lo=True)
-        _check_int('min_background_points', self.min_background_points, 4, 100000)
-        _check_float('still_px', self.still_px, 0.0)
-        _check_float('head_fraction', self.head_fraction, 0.0, 1.0, strict_lo=True)
-        _check_int('max_height_px', self.max_height_px, 0, 100000)
-        if self.max_height_px and self.max_height_px < 64:
-            raise ConfigError(f'max_height_px must be 0 or >= 64, got {self.max_height_px}')
-        if self.mode not in (MODE_MERGE, MODE_SINGLE):
-            raise ConfigError(f'mode must be {MODE_MERGE!r} or {MODE_SINGLE!r}, got {self.mode!r}')
+        validate(self)
+        for name in ('window_px', 'klt_window_px'):
+            if getattr(self, name) % 2 != 1:
+                msg = f'TrackerConfig.{name} must be odd, got {getattr(self, name)}'
+                raise ConfigError(msg)
+        if 0 < self.max_height_px < 64:
+            msg = f'TrackerConfig.max_height_px must be 0 (full resolution) or >= 64, got {self.max_height_px}'
+            raise ConfigError(msg)
 
 
 @dataclass
