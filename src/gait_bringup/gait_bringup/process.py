@@ -83,11 +83,14 @@ class _StopOnSigint:
 
 def process_bag(in_bag, out_bag, *, params=None, image_topic=names.TOPIC_IMAGE, mask_topic=names.TOPIC_MASK,
                 info_topic=names.TOPIC_CAMERA_INFO, overwrite=False, progress=False,
-                online=False) -> tuple[RunSummary, ReadReport]:
+                online=False, prior_only=False) -> tuple[RunSummary, ReadReport]:
     """Run the pipeline over ``in_bag`` and write every output topic to ``out_bag`` (MCAP rosbag2).
 
     ``online=False`` (default) applies :data:`OFFLINE_FITTER_DEFAULTS` under the given fitter parameters;
     ``online=True`` runs the fitter exactly as the live node does (same outputs as the live chain).
+    ``prior_only=True`` sets the fitter's ``prior_only`` (whatever the parameters say): the same pipeline with
+    kappa, the knee / shoulder / elbow / width factors and the shoulder offset held at their prior, the
+    untuned reference of a tuned run.
     """
     from rclpy.serialization import deserialize_message
 
@@ -96,6 +99,8 @@ def process_bag(in_bag, out_bag, *, params=None, image_topic=names.TOPIC_IMAGE, 
         # Offline the whole sequence is there: the fitter uses all of it (see OFFLINE_FITTER_DEFAULTS), unless
         # the parameters file says otherwise.
         params['gait_fitter'] = {**OFFLINE_FITTER_DEFAULTS, **params.get('gait_fitter', {})}
+    if prior_only:
+        params['gait_fitter'] = {**params.get('gait_fitter', {}), 'prior_only': True}
     pipeline = Pipeline(params)
     summary = RunSummary()
     report = ReadReport()
@@ -169,12 +174,17 @@ def main(argv=None) -> int:
     ap.add_argument('--online', action='store_true',
                     help='fit as the live node does (each frame released at once, searches within the per-frame '
                          'budget) instead of the offline refined output')
+    ap.add_argument('--prior-only', action='store_true',
+                    help='hold every factor and offset at its prior (kappa, knee, shoulder, elbow and width 1, '
+                         'shoulder offset 0; placement, timing and height still estimated): the untuned reference '
+                         'of the same run')
     args = ap.parse_args(argv)
     try:
         summary, report = process_bag(
             args.in_bag, args.output, params=load_params(args.params), image_topic=args.image_topic,
             mask_topic=args.mask_topic, info_topic=args.camera_info_topic, overwrite=args.overwrite,
-            progress=not args.no_progress and sys.stderr.isatty(), online=args.online)
+            progress=not args.no_progress and sys.stderr.isatty(), online=args.online,
+            prior_only=args.prior_only)
     except (BagError, ConfigError) as err:
         print(f'process: error: {err}', file=sys.stderr)
         return 2
