@@ -2,9 +2,15 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
+from numpy.typing import NDArray
 
 from gait_common.errors import ImageError
+
+if TYPE_CHECKING:
+    from typing_extensions import Buffer
 
 #: Encodings that are converted, with their channel count.
 SUPPORTED_ENCODINGS = {'mono8': 1, '8uc1': 1, 'bgr8': 3, 'rgb8': 3, 'bgra8': 4, 'rgba8': 4}
@@ -32,7 +38,7 @@ def _check_layout(encoding: str, height: int, width: int, step: int, nbytes: int
     return channels
 
 
-def image_to_array(encoding: str, height: int, width: int, step: int, data) -> np.ndarray:
+def image_to_array(encoding: str, height: int, width: int, step: int, data: Buffer) -> NDArray[np.uint8]:
     """View image bytes as an array, converted to BGR (3 channels) or gray (1 channel).
 
     Parameters
@@ -74,8 +80,9 @@ def to_gray(image: np.ndarray) -> np.ndarray:
     return cv2.cvtColor(np.ascontiguousarray(image), cv2.COLOR_BGR2GRAY)
 
 
-def mask_to_bool(encoding: str, height: int, width: int, step: int, data) -> np.ndarray:
+def mask_to_bool(encoding: str, height: int, width: int, step: int, data: Buffer) -> NDArray[np.bool_]:
     """A person mask (mono8, 0 = background, non-zero = person) as a (H, W) bool array."""
     if encoding.lower() not in ('mono8', '8uc1'):
         raise ImageError('bad_encoding', f'mask encoding {encoding!r} is not mono8')
-    return image_to_array(encoding, height, width, step, data) != 0
+    mask: NDArray[np.bool_] = image_to_array(encoding, height, width, step, data) != 0
+    return mask

@@ -35,9 +35,11 @@ whole sole of the stance foot lies on the floor. The sole point is straight belo
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from gait_common.names import JOINT_INDEX, JOINT_NAMES
 from gait_fitter.body import BodyShape
@@ -48,9 +50,11 @@ ANGLE_NAMES = JOINT_NAMES[4:]
 SIDE_POINTS = ('hip', 'knee', 'ankle', 'sole', 'heel', 'toe', 'shoulder', 'elbow', 'wrist', 'fingertip')
 CENTRE_POINTS = ('root', 'neck', 'head_top')
 
+FloatArray = NDArray[np.float64]
 
-def _as_pose(pose: np.ndarray) -> tuple[np.ndarray, bool]:
-    p = np.asarray(pose, dtype=float)
+
+def _as_pose(pose: ArrayLike) -> tuple[FloatArray, bool]:
+    p = np.asarray(pose, dtype=np.float64)
     single = p.ndim == 1
     if p.shape[-1:] != (12,) or p.ndim not in (1, 2):
         msg = f'pose must have shape (12,) or (N, 12), got {p.shape}'
@@ -58,30 +62,30 @@ def _as_pose(pose: np.ndarray) -> tuple[np.ndarray, bool]:
     return np.atleast_2d(p), single
 
 
-def trans(x: np.ndarray, y: np.ndarray, z: np.ndarray) -> np.ndarray:
+def trans(x: ArrayLike, y: ArrayLike, z: ArrayLike) -> FloatArray:
     """Translations ``(N, 4, 4)`` from broadcastable coordinate arrays."""
-    x, y, z = np.broadcast_arrays(np.atleast_1d(x), np.atleast_1d(y), np.atleast_1d(z))
-    T = np.zeros(x.shape + (4, 4))
+    bx, by, bz = np.broadcast_arrays(np.atleast_1d(x), np.atleast_1d(y), np.atleast_1d(z))
+    T = np.zeros(bx.shape + (4, 4))
     T[..., 0, 0] = T[..., 1, 1] = T[..., 2, 2] = T[..., 3, 3] = 1.0
-    T[..., 0, 3], T[..., 1, 3], T[..., 2, 3] = x, y, z
+    T[..., 0, 3], T[..., 1, 3], T[..., 2, 3] = bx, by, bz
     return T
 
 
-def rot_z(a: np.ndarray) -> np.ndarray:
+def rot_z(a: ArrayLike) -> FloatArray:
     """Rotations about z by ``a`` (rad), ``(N, 4, 4)``."""
-    a = np.atleast_1d(np.asarray(a, dtype=float))
-    c, s = np.cos(a), np.sin(a)
-    T = np.zeros(a.shape + (4, 4))
+    r = np.atleast_1d(np.asarray(a, dtype=np.float64))
+    c, s = np.cos(r), np.sin(r)
+    T = np.zeros(r.shape + (4, 4))
     T[..., 0, 0], T[..., 0, 1], T[..., 1, 0], T[..., 1, 1] = c, -s, s, c
     T[..., 2, 2] = T[..., 3, 3] = 1.0
     return T
 
 
-def rot_sagittal(a: np.ndarray) -> np.ndarray:
+def rot_sagittal(a: ArrayLike) -> FloatArray:
     """Sagittal rotations ``S(a) = Ry(-a)`` (rad), ``(N, 4, 4)``: positive swings a hanging limb forward."""
-    a = np.atleast_1d(np.asarray(a, dtype=float))
-    c, s = np.cos(a), np.sin(a)
-    T = np.zeros(a.shape + (4, 4))
+    r = np.atleast_1d(np.asarray(a, dtype=np.float64))
+    c, s = np.cos(r), np.sin(r)
+    T = np.zeros(r.shape + (4, 4))
     T[..., 0, 0], T[..., 0, 2], T[..., 2, 0], T[..., 2, 2] = c, -s, s, c
     T[..., 1, 1] = T[..., 3, 3] = 1.0
     return T
@@ -105,16 +109,16 @@ class Skeleton:
         side (``l_``/``r_``), ``hip knee ankle sole heel toe shoulder elbow wrist fingertip``.
     """
 
-    part_transforms: dict[str, np.ndarray]
-    segment_transforms: dict[str, np.ndarray]
-    points: dict[str, np.ndarray]
+    part_transforms: dict[str, FloatArray]
+    segment_transforms: dict[str, FloatArray]
+    points: dict[str, FloatArray]
 
-    def __getitem__(self, name: str) -> np.ndarray:
+    def __getitem__(self, name: str) -> FloatArray:
         """The point called ``name``."""
         return self.points[name]
 
 
-def _segment_transforms(P: np.ndarray, body: BodyShape) -> dict[str, np.ndarray]:
+def _segment_transforms(P: FloatArray, body: BodyShape) -> dict[str, FloatArray]:
     J = JOINT_INDEX
     torso = trans(P[:, 0], P[:, 1], P[:, 2]) @ rot_z(P[:, 3])
     segs = {'torso': torso}
@@ -133,18 +137,18 @@ def _segment_transforms(P: np.ndarray, body: BodyShape) -> dict[str, np.ndarray]
     return segs
 
 
-def _rz1(a: float) -> np.ndarray:
+def _rz1(a: float) -> FloatArray:
     c, s = math.cos(a), math.sin(a)
     return np.array([[c, -s, 0.0, 0.0], [s, c, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]])
 
 
-def _link1(a: float, x: float, y: float, z: float) -> np.ndarray:
+def _link1(a: float, x: float, y: float, z: float) -> FloatArray:
     """``Trans(x, y, z) S(a)`` as one (4, 4) matrix."""
     c, s = math.cos(a), math.sin(a)
     return np.array([[c, 0.0, -s, x], [0.0, 1.0, 0.0, y], [s, 0.0, c, z], [0.0, 0.0, 0.0, 1.0]])
 
 
-def segment_transforms_one(pose: np.ndarray, body: BodyShape) -> dict[str, np.ndarray]:
+def segment_transforms_one(pose: FloatArray | Sequence[float], body: BodyShape) -> dict[str, FloatArray]:
     """Segment frame -> ground ``(4, 4)`` for one pose ``(12,)``: a fast scalar path of the same chain."""
     p = [float(v) for v in pose]
     torso = _rz1(p[3])
@@ -163,11 +167,11 @@ def segment_transforms_one(pose: np.ndarray, body: BodyShape) -> dict[str, np.nd
     return segs
 
 
-def _apply(T: np.ndarray, p: tuple[float, float, float]) -> np.ndarray:
-    return T[..., :3, :3] @ np.asarray(p, dtype=float) + T[..., :3, 3]
+def _apply(T: FloatArray, p: tuple[float, float, float]) -> FloatArray:
+    return T[..., :3, :3] @ np.asarray(p, dtype=np.float64) + T[..., :3, 3]
 
 
-def forward_kinematics(pose: np.ndarray, body: BodyShape) -> Skeleton:
+def forward_kinematics(pose: ArrayLike, body: BodyShape) -> Skeleton:
     """Place every body part and joint of the 12-DOF model in the ground frame.
 
     Parameters
@@ -185,7 +189,7 @@ def forward_kinematics(pose: np.ndarray, body: BodyShape) -> Skeleton:
     P, single = _as_pose(pose)
     segs = _segment_transforms(P, body)
     parts = {p.name: segs[p.segment] @ p.mount() for p in body.parts}
-    pts: dict[str, np.ndarray] = {}
+    pts: dict[str, FloatArray] = {}
     torso = segs['torso']
     pts['root'] = torso[:, :3, 3].copy()
     pts['neck'] = _apply(torso, (0.0, 0.0, body.torso_length_m))
@@ -211,15 +215,15 @@ def forward_kinematics(pose: np.ndarray, body: BodyShape) -> Skeleton:
     return Skeleton(parts, segs, pts)
 
 
-def _as_angles(angles: np.ndarray) -> tuple[np.ndarray, bool]:
-    a = np.asarray(angles, dtype=float)
+def _as_angles(angles: ArrayLike) -> tuple[FloatArray, bool]:
+    a = np.asarray(angles, dtype=np.float64)
     if a.shape[-1:] != (8,) or a.ndim not in (1, 2):
         msg = f'angles must have shape (8,) or (N, 8) ({", ".join(ANGLE_NAMES)}), got {a.shape}'
         raise ValueError(msg)
     return np.atleast_2d(a), a.ndim == 1
 
 
-def sole_offsets(angles: np.ndarray, body: BodyShape) -> np.ndarray:
+def sole_offsets(angles: ArrayLike, body: BodyShape) -> FloatArray:
     """Sole points relative to the torso root, in the torso frame (x forward, y left, z up).
 
     Parameters
@@ -243,8 +247,8 @@ def sole_offsets(angles: np.ndarray, body: BodyShape) -> np.ndarray:
     return out[0] if single else out
 
 
-def place_on_foot(angles: np.ndarray, body: BodyShape, *, stance_side: str | np.ndarray,
-                  foot_xy: np.ndarray, yaw: float | np.ndarray) -> np.ndarray:
+def place_on_foot(angles: ArrayLike, body: BodyShape, *, stance_side: str | ArrayLike,
+                  foot_xy: ArrayLike, yaw: ArrayLike) -> FloatArray:
     """Torso-root position that puts the stance foot's sole on the floor at ``foot_xy``.
 
     The paper's pivot-foot construction (Fig. 7): the stance (pivot) foot A stays fixed while the limb
@@ -289,7 +293,7 @@ def place_on_foot(angles: np.ndarray, body: BodyShape, *, stance_side: str | np.
     return out[0] if single else out
 
 
-def step_length(angles: np.ndarray, body: BodyShape) -> np.ndarray:
+def step_length(angles: ArrayLike, body: BodyShape) -> FloatArray:
     """Signed distance (m) of the left sole ahead of the right sole along the heading.
 
     Parameters

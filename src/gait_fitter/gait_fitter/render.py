@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import cv2
 import numpy as np
+from numpy.typing import NDArray
 
 from gait_common.camera import CameraModel
 from gait_fitter.body import BodyShape
@@ -26,6 +27,10 @@ _SCALE = float(1 << _SHIFT)
 _INSET_PX = 0.5
 #: Parts whose nearest sample is closer than this to the camera plane are not drawn (m).
 MIN_DEPTH_M = 1e-3
+
+FloatArray = NDArray[np.float64]
+#: Inset hulls packed as ``(vertices (sum(sizes), 2), sizes, ok)``, see ``SilhouetteRenderer._packed_hulls``.
+_Packed = tuple[FloatArray, NDArray[np.int_], NDArray[np.bool_]]
 
 
 def _inset_packed(V: np.ndarray, sizes: np.ndarray, d: float) -> tuple[np.ndarray, np.ndarray]:
@@ -71,7 +76,7 @@ def _inset(hulls: list[np.ndarray], d: float) -> list[np.ndarray | None]:
     return [W[e - n:e] if good else None for e, n, good in zip(ends, sizes, ok, strict=True)]
 
 
-def _fill_packed(img: np.ndarray, packed, off: np.ndarray) -> None:
+def _fill_packed(img: np.ndarray, packed: _Packed | None, off: np.ndarray) -> None:
     """Fill the packed inset hulls (``SilhouetteRenderer._packed_hulls``) into ``img`` with 1, ``off`` = the
     drawing coordinates of ``img[0, 0]``'s centre."""
     if packed is None:
@@ -118,7 +123,7 @@ class SilhouetteRenderer:
             M = part.mount()
             pts.append(local @ M[:3, :3].T + M[:3, 3])
         #: (16, M, 3) surface samples of every part in its segment frame.
-        self.points = np.stack(pts)
+        self.points: FloatArray = np.stack(pts)
         self._seg_of_part = [part.segment for part in body.parts]
         # Fold the camera into one 3x4 matrix: pixel-homogeneous = P @ [X, 1], with the -0.5 shift from
         # the corner-origin uv convention to OpenCV's pixel-centre drawing coordinates.
@@ -130,18 +135,18 @@ class SilhouetteRenderer:
         self._tc = camera.t_cw[2]
 
     # -- geometry ------------------------------------------------------------------------------------
-    def _part_transforms(self, pose: np.ndarray) -> np.ndarray:
-        p = np.asarray(pose, dtype=float)
+    def _part_transforms(self, pose: np.ndarray) -> FloatArray:
+        p = np.asarray(pose, dtype=np.float64)
         if p.shape != (12,):
             msg = f'pose must have shape (12,), got {p.shape}'
             raise ValueError(msg)
         segs = segment_transforms_one(p, self.body)
         return np.stack([segs[s] for s in self._seg_of_part])  # (16, 4, 4) segment -> ground
 
-    def world_points(self, pose: np.ndarray) -> np.ndarray:
+    def world_points(self, pose: np.ndarray) -> FloatArray:
         """Surface samples of every part in the ground frame, ``(16, M, 3)`` (m)."""
         T = self._part_transforms(pose)
-        return np.matmul(self.points, T[:, :3, :3].transpose(0, 2, 1)) + T[:, None, :3, 3]
+        return self.points @ T[:, :3, :3].transpose(0, 2, 1) + T[:, None, :3, 3]
 
     def project(self, pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Project every part's surface samples.
@@ -261,7 +266,7 @@ class SilhouetteRenderer:
         return img.view(bool), x0, y0
 
     @staticmethod
-    def _packed_hulls(uv: np.ndarray, z: np.ndarray):
+    def _packed_hulls(uv: np.ndarray, z: np.ndarray) -> _Packed | None:
         """Inset hulls of the drawable parts, packed: ``(vertices, sizes, ok)`` or None (same as ``_hulls``)."""
         keep = np.flatnonzero(z.min(axis=1) > MIN_DEPTH_M)
         if keep.size == 0:
