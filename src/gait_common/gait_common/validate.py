@@ -13,13 +13,15 @@ A config class declares its limits beside its defaults::
             # cross-field rules that a Range cannot express follow here
 
 :func:`validate` checks every field's type (``bool``, ``int``, ``float``, ``str``, ``tuple[...]``; an int is
-accepted for a float and converted, a list for a tuple; nothing else is coerced), its :class:`Range` (element-wise for tuples) and
-its choices. :func:`field_range` and :func:`field_choices` expose the limits to ROS parameter descriptors and the
-parameter docs; :func:`check_keys` refuses unknown parameter names, naming the nearest valid one.
+accepted for a float and converted, a list or array for a tuple; nothing else is coerced), its :class:`Range`
+(element-wise for tuples) and its choices. :func:`field_range` and :func:`field_choices` expose the limits to ROS
+parameter descriptors and the parameter docs; :func:`check_keys` refuses unknown parameter names, naming the
+nearest valid one.
 """
 
 from __future__ import annotations
 
+import array
 import dataclasses
 import difflib
 import math
@@ -33,7 +35,8 @@ import numpy as np
 
 from gait_common.errors import ConfigError
 
-__all__ = ['Range', 'check_keys', 'choice', 'field_choices', 'field_range', 'ranged', 'validate']
+__all__ = ['Range', 'check_keys', 'check_value', 'choice', 'describe_limits', 'field_choices', 'field_range', 'ranged',
+           'validate']
 
 #: Metadata keys under which :func:`ranged` and :func:`choice` store their limits.
 RANGE_KEY = 'gait_range'
@@ -189,7 +192,8 @@ def _converter(typ: Any) -> _Conv:
         elems = tuple(_converter(a) for a in (args[:1] if variadic else args))
 
         def conv_tuple(v: Any) -> tuple[bool, Any]:
-            seq = tuple(v) if isinstance(v, list) else v  # a YAML/ROS sequence; the frozen config holds a tuple
+            # A YAML list or a ROS array parameter (rclpy gives array.array); the frozen config holds a tuple.
+            seq = tuple(v) if isinstance(v, (list, array.array)) else v
             if not isinstance(seq, tuple):
                 return False, v
             if not elems:
@@ -281,6 +285,30 @@ def validate(obj: Any) -> None:
             raise ConfigError(msg)
         if stored is not value:
             object.__setattr__(obj, name, stored)
+
+
+def check_value(name: str, value: Any, typ: Any, *, rng: Range | None = None,
+                choices: tuple[str, ...] | None = None) -> Any:
+    """``value`` checked as :func:`validate` checks a field of annotation ``typ``; returns it as stored.
+
+    For parameters outside a config class (node-level parameters); the message names ``name``.
+    """
+    ok, stored = _converter(typ)(value)
+    if ok and choices is not None:
+        ok = stored in choices
+    if ok and rng is not None:
+        ok = all(rng.contains(x) for x in stored) if type(stored) is tuple else rng.contains(stored)
+    if not ok:
+        msg = f'{name} must be {_expected(typ, rng, choices)}, got {value!r}'
+        raise ConfigError(msg)
+    return stored
+
+
+def describe_limits(rng: Range | None, choices: tuple[str, ...] | None) -> str:
+    """The allowed values in words: ``'(0, 1]'``, ``"one of 'merge', 'single'"``, or ``''`` without limits."""
+    if choices is not None:
+        return 'one of ' + ', '.join(repr(c) for c in choices)
+    return '' if rng is None else rng.describe()
 
 
 def check_keys(cls_or_names: Any, keys: Iterable[str], *, where: str) -> None:
