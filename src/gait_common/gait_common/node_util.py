@@ -1,4 +1,4 @@
-"""rclpy glue shared by the gait nodes: config parameters, QoS profiles, diagnostics, main()."""
+"""rclpy glue shared by the gait nodes: config parameters, QoS profiles, the stage node skeleton, diagnostics, main()."""
 
 from __future__ import annotations
 
@@ -7,6 +7,7 @@ import sys
 import threading
 import time
 from collections import deque
+from collections.abc import Callable, Sequence
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -14,6 +15,7 @@ from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
 from rclpy.qos import (
     DurabilityPolicy,
     HistoryPolicy,
@@ -24,6 +26,9 @@ from rclpy.qos import (
 
 from gait_common.config import coerce, field_types
 from gait_common.errors import ConfigError
+from gait_common.streamcheck import StampCheckConfig
+from gait_common.sync import SyncConfig
+from gait_common.validate import check_keys
 
 #: Derived per-frame and event streams: reliable and KEEP_ALL, so nothing between the nodes is lost
 #: silently. (With KEEP_LAST, a burst of released frames lost JointStates at the transport while the
@@ -134,12 +139,12 @@ def input_qos(kind: str) -> QoSProfile:
     raise ConfigError(msg)
 
 
-def qos_warning_callbacks(node, topic: str) -> SubscriptionEventCallbacks:
+def qos_warning_callbacks(node, topic: str, *, hint: str = 'Try input_qos:=sensor_data.') -> SubscriptionEventCallbacks:
     """Report a QoS mismatch with the publishers of ``topic`` instead of staying silent."""
     def incompatible(event):
         node.get_logger().error(
             f'{topic}: a publisher has incompatible QoS (policy id {event.last_policy_kind}); '
-            f'no data will arrive from it. Try input_qos:=sensor_data.')
+            f'no data will arrive from it. {hint}')
     return SubscriptionEventCallbacks(incompatible_qos=incompatible)
 
 
@@ -341,9 +346,248 @@ class Diagnostics:
         self.pub.publish(arr)
 
 
+def ros_params_files(argv: Sequence[str]) -> list[str]:
+    """The ``--params-file`` values among the ROS arguments (``--ros-args ... [--]`` sections) of ``argv``."""
+    files: list[str] = []
+    in_ros = False
+    it = iter(argv)
+    for a in it:
+        if a == '--ros-args':
+            in_ros = True
+        elif a == '--':
+            in_ros = False
+        elif in_ros and a == '--params-file':
+            f = next(it, None)
+            if f is not None:
+                files.append(f)
+    return files
+
+
+#: The command line the node process was started with (what run_node gave rclpy.init; None: sys.argv).
+_process_args: list[str] | None = None
+
+
+def undeclared_overrides(node: Node) -> list[str]:
+    """Parameter overrides given to ``node`` (``--params-file`` sections that match it, ``-p``) that it never
+    declared: rclpy ignores them silently, so a misspelt name would otherwise change nothing."""
+    declared = set(node.list_parameters([], 0).names)
+    # rclpy keeps the overrides that apply to this node in Node._parameter_overrides and has no public getter.
+    return sorted(n for n in node._parameter_overrides if n not in declared)  # noqa: SLF001
+
+
+def check_overrides(node: Node) -> None:
+    """Refuse (ConfigError naming the key and the nearest valid name) an override that no parameter matches."""
+    unknown = undeclared_overrides(node)
+    if unknown:
+        files = ros_params_files(_process_args if _process_args is not None else sys.argv)
+        source = f' (parameter file {", ".join(files)})' if files else ''
+        check_keys(node.list_parameters([], 0).names, unknown,
+                   where=f'the parameters given to {node.get_fully_qualified_name()}{source}')
+
+
+def describe_qos(qos: QoSProfile) -> str:
+    """``'reliable, keep_all'``, ``'best_effort, keep_last 5'``, ... (durability only when not volatile)."""
+    history = qos.history.name.lower()
+    if qos.history == HistoryPolicy.KEEP_LAST:
+        history += f' {qos.depth}'
+    parts = [qos.reliability.name.lower(), history]
+    if qos.durability != DurabilityPolicy.VOLATILE:
+        parts.append(qos.durability.name.lower())
+    return ', '.join(parts)
+
+
+def start_up_line(node: Node, key_parameters: Sequence[str] = (), *, note: str = '') -> str:
+    """What the node does, in one line: topics in and out (resolved names, with QoS), key parameters, params file."""
+    subs = [f'{s.topic_name} [{describe_qos(s.qos_profile)}]' for s in node.subscriptions]
+    pubs = []
+    for p in node.publishers:
+        if p.topic_name == '/parameter_events':
+            continue
+        latched = p.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
+        pubs.append(p.topic_name + (' [transient_local]' if latched else ''))
+    values = []
+    for name in key_parameters:
+        if node.has_parameter(name):
+            v = node.get_parameter(name).value
+            values.append(f'{name}={"[" + ", ".join(map(str, v)) + "]" if isinstance(v, (list, tuple)) else v}')
+    files = ros_params_files(_process_args if _process_args is not None else sys.argv)
+    text = (f'started: subscribes {", ".join(subs) or "nothing"}; publishes {", ".join(pubs) or "nothing"}; '
+            f'parameters {", ".join(values) or "defaults"}; parameter file {", ".join(files) or "none"}')
+    return f'{text}; {note}' if note else text
+
+
+def start_up(node: Node, key_parameters: Sequence[str] = (), *, note: str = '') -> None:
+    """The end of a node's start-up: refuse undeclared parameter overrides, then log :func:`start_up_line`.
+
+    Call it once every parameter, publisher and subscription exists.
+    """
+    check_overrides(node)
+    node.get_logger().info(start_up_line(node, key_parameters, note=note))
+
+
+@dataclasses.dataclass(frozen=True)
+class _Input:
+    handler: Callable
+    frames: bool
+    activity: bool
+    on_refused: Callable | None
+
+
+class StageNode(Node):
+    """The skeleton of the pipeline stage nodes (tracker, keyframes, fitter) around their processor.
+
+    Subscription callbacks only queue the message for one worker thread (:class:`SerialWorker`), which calls
+    the processor in arrival order and publishes what it returns. Under overload frames are shed (counted) and
+    the queue is capped. A timer flushes frames whose mask did not come (``mask_timeout_s``) and, for stages
+    with ``idle_flush_s``, everything held once the input stops. A parameter change is applied in turn on the
+    worker (:meth:`apply_config`). Each processor reset (a clock jump) is logged and reported on /diagnostics.
+
+    A subclass, in ``__init__``: calls ``super().__init__(name, specs)``; builds ``self.processor`` (from
+    ``self.stage_params``, ``self.sync_config``, ``self.stamp_config``) and its publishers; subscribes its
+    inputs with :meth:`subscribe`; then calls :meth:`start`. It implements :meth:`publish_outputs`,
+    :meth:`apply_config` and :meth:`stage_diagnostics`, and may override :meth:`stub`.
+
+    The processor provides ``counters.resets``, ``last_reset_reason``, ``pending`` (frames waiting for their
+    mask), ``flush_masks()`` and ``flush()``, and optionally ``camera_error``.
+    """
+
+    #: Logged once a parameter change has been applied.
+    RECONFIGURED = 'parameters changed; processing restarted'
+    #: Parameters named in the start-up line.
+    KEY_PARAMETERS: tuple[str, ...] = ()
+
+    def __init__(self, node_name: str, specs, **kwargs) -> None:
+        super().__init__(node_name, **kwargs)
+        p = self.stage_params = declare_specs(self, specs)
+        self.sync_config = SyncConfig(window_ns=int(p['sync_window_s'] * 1e9))
+        self.stamp_config = StampCheckConfig(clock_jump_ns=int(p['clock_jump_s'] * 1e9))
+        self.input_qos = input_qos(p['input_qos'])
+        self.mask_timeout_s = float(p['mask_timeout_s'])
+        #: None: the stage holds nothing beyond the mask wait, so an idle input needs no flush.
+        self.idle_flush_s = p.get('idle_flush_s')
+        self.processor = None
+        self.worker: SerialWorker | None = None
+        self._inputs: dict[str, _Input] = {}
+        self._last_input = time.monotonic()
+        self._idle_flushed = False
+        self._resets_logged = 0
+
+    # -- for subclasses ------------------------------------------------------------------------------
+    def subscribe(self, msg_type, topic: str, kind: str, handler: Callable, *, frames: bool = False,
+                  qos: QoSProfile | None = None, activity: bool = True, on_refused: Callable | None = None) -> None:
+        """Queue each ``msg_type`` message of ``topic`` for the worker, which calls ``handler``.
+
+        ``frames=True``: the stage's frame input, sheddable; ``handler(msg, shed=...)``. Otherwise a side input
+        (mask, camera_info), dropped at the queue cap (``on_refused(msg)`` is then called on the executor
+        thread); ``handler(msg)``. ``qos`` defaults to ``input_qos``. ``activity``: the message counts as input
+        for the mask timeout and the idle flush. The handler returns the outputs to publish, or None.
+        """
+        if kind in ('tick', 'config') or kind in self._inputs:
+            msg = f'input kind {kind!r} is taken'
+            raise ValueError(msg)
+        self._inputs[kind] = _Input(handler, frames, activity, on_refused)
+        camera = qos is None
+        hint = 'Try input_qos:=sensor_data.' if camera else 'The gait streams are reliable.'
+        self.create_subscription(msg_type, topic, lambda m: self._submit(kind, m), self.input_qos if camera else qos,
+                                 event_callbacks=qos_warning_callbacks(self, topic, hint=hint))
+
+    def start(self) -> None:
+        """Start the worker, the timers and /diagnostics; check the overrides and log the start-up line."""
+        self.worker = SerialWorker(self._handle, max_backlog=int(self.stage_params['max_backlog_frames']),
+                                   stub=self.stub, name=self.get_name(), logger=self.get_logger(),
+                                   alive=self.context.ok)
+        self.create_timer(0.1, lambda: self.worker.submit('tick', None, coalesce=True))
+        self.diag = Diagnostics(self, self.get_name(), self._diag_values)
+        try:
+            start_up(self, self.KEY_PARAMETERS)
+        except ConfigError:
+            self.worker.stop()
+            raise
+
+    def request_reconfigure(self, config) -> None:
+        """A ConfigParameters ``on_change``: apply ``config`` on the worker, in turn with the messages."""
+        if self.worker is not None:
+            self.worker.submit('config', config)
+
+    def stub(self, _kind: str, msg):
+        """What a frame refused at the worker's queue cap keeps (it is handled as shed): by default all of it."""
+        return msg
+
+    def publish_outputs(self, out) -> None:
+        """Publish what a processor call returned."""
+        raise NotImplementedError
+
+    def apply_config(self, config):
+        """Hand ``config`` to the processor (on the worker thread); return outputs to publish, or None."""
+        raise NotImplementedError
+
+    def stage_diagnostics(self) -> dict:
+        """The stage's own key values for /diagnostics (the worker's counters and resets are added)."""
+        return {}
+
+    # -- internals ---------------------------------------------------------------------------------
+    def _submit(self, kind: str, msg) -> None:
+        inp = self._inputs[kind]
+        if inp.frames:
+            self.worker.submit(kind, msg, sheddable=True)
+        elif not self.worker.submit(kind, msg, droppable=True) and inp.on_refused is not None:
+            inp.on_refused(msg)
+
+    def _handle(self, kind: str, msg, shed: bool) -> None:
+        if kind == 'tick':
+            self._tick()
+            return
+        if kind == 'config':
+            self._publish(self.apply_config(msg))
+            self.get_logger().info(self.RECONFIGURED)
+            return
+        inp = self._inputs[kind]
+        if inp.activity:
+            self._last_input = time.monotonic()
+        if not inp.frames:
+            self._publish(inp.handler(msg))
+            return
+        t0 = time.perf_counter()
+        self._idle_flushed = False
+        self._publish(inp.handler(msg, shed=shed))
+        self.diag.timed(t0)
+
+    def _tick(self) -> None:
+        idle = time.monotonic() - self._last_input
+        if self.idle_flush_s is not None and idle > self.idle_flush_s and not self._idle_flushed:
+            # The stream has ended (or paused): release what the stage holds.
+            self._idle_flushed = True
+            self._publish(self.processor.flush())
+        elif self.processor.pending and idle > self.mask_timeout_s:
+            self._publish(self.processor.flush_masks())
+
+    def _publish(self, out) -> None:
+        if out is not None:
+            self.publish_outputs(out)
+        resets = self.processor.counters.resets
+        if resets != self._resets_logged:
+            self._resets_logged = resets
+            self.get_logger().warning(self.processor.last_reset_reason)
+            self.diag.warn(self.processor.last_reset_reason)
+
+    def _diag_values(self) -> dict:
+        d = {**self.stage_diagnostics(), 'resets': self.processor.counters.resets, **self.worker.diagnostics()}
+        camera_error = getattr(self.processor, 'camera_error', '')
+        if camera_error:
+            d['camera'] = camera_error
+        return d
+
+    def destroy_node(self) -> None:
+        if self.worker is not None:
+            self.worker.stop()
+        super().destroy_node()
+
+
 def run_node(node_factory, args=None) -> int:
     """The Jazzy main(): init, spin, clean shutdown; a bad parameter exits 2 with a one-line message."""
+    global _process_args
     share_gil()
+    _process_args = list(args) if args is not None else None
     rclpy.init(args=args)
     node = None
     code = 0
@@ -351,7 +595,7 @@ def run_node(node_factory, args=None) -> int:
         try:
             node = node_factory()
         except (ConfigError, ParameterException, TypeError, ValueError) as err:
-            # A parameter out of range or of the wrong type: one line naming it, no traceback.
+            # A parameter out of range, of the wrong type or unknown: one line naming it, no traceback.
             print(f'error: {err}', file=sys.stderr)
             return 2
         rclpy.spin(node)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import statistics
 import sys
 import threading
 import time
@@ -130,38 +131,68 @@ def test_queue_limit_is_beyond_max_backlog():
 
 
 def test_share_gil_lets_a_waiting_thread_in_quickly():
-    """With a worker thread busy in Python, each GIL hand-back costs up to the switch interval (5 ms by default).
+    """With a worker thread busy in Python, each GIL hand-back lets it run up to the switch interval (5 ms by
+    default) before the thread that gave the GIL up gets it back; the executor thread hands it back at every
+    wait and C call, so at 5 ms it kept up with too few callbacks and the DDS reader queues overflowed.
 
-    The executor thread hands the GIL back at every wait and C call, so at 5 ms it took only a few
-    callbacks per 10 ms and the DDS reader queues overflowed under a burst.
+    Counted in work, not time: the busy thread's loop iterations per hand-back, in interleaved rounds at the
+    default interval and at share_gil's, compared by their medians.
     """
     old = sys.getswitchinterval()
     stop = threading.Event()
+    count = [0]
 
     def busy() -> None:
-        x = 0
         while not stop.is_set():
-            x += 1
+            count[0] += 1
 
-    def hand_backs(k: int = 100) -> float:
-        t0 = time.perf_counter()
+    def iterations_per_hand_back(k: int = 50) -> float:
+        start = count[0]
         for _ in range(k):
             time.sleep(0)  # releases the GIL; taking it back waits for the busy thread to yield it
-        return time.perf_counter() - t0
+        return (count[0] - start) / k
 
     t = threading.Thread(target=busy, daemon=True)
+    slow, fast = [], []
     try:
-        sys.setswitchinterval(0.005)
         t.start()
-        slow = hand_backs()
-        share_gil()
-        assert sys.getswitchinterval() == pytest.approx(GIL_SWITCH_INTERVAL_S)
-        fast = hand_backs()
+        for _ in range(5):
+            sys.setswitchinterval(0.005)
+            slow.append(iterations_per_hand_back())
+            share_gil()
+            assert sys.getswitchinterval() == pytest.approx(GIL_SWITCH_INTERVAL_S)
+            fast.append(iterations_per_hand_back())
     finally:
         stop.set()
         t.join()
         sys.setswitchinterval(old)
-    assert fast < 0.5 * slow, (fast, slow)
+    # The intervals differ tenfold; half is the margin.
+    assert statistics.median(fast) < 0.5 * statistics.median(slow), (fast, slow)
+
+
+def test_run_node_shares_the_gil_before_the_node_starts(monkeypatch):
+    """run_node sets the switch interval first, so it holds however the node's start-up ends."""
+    import rclpy
+
+    from gait_common.errors import ConfigError
+    from gait_common.node_util import run_node
+
+    # No ROS context is needed to see the order (and the default one may be in use by another test).
+    monkeypatch.setattr(rclpy, 'init', lambda args=None: None)
+    monkeypatch.setattr(rclpy, 'try_shutdown', lambda: None)
+    old = sys.getswitchinterval()
+    seen = []
+
+    def factory():
+        seen.append(sys.getswitchinterval())
+        raise ConfigError('refused on purpose')
+
+    try:
+        sys.setswitchinterval(0.005)
+        assert run_node(factory, args=['gait_test']) == 2
+    finally:
+        sys.setswitchinterval(old)
+    assert seen == [pytest.approx(GIL_SWITCH_INTERVAL_S)]
 
 
 def test_worker_failures_while_shutting_down_are_not_reported_as_bugs():

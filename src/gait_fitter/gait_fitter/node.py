@@ -1,47 +1,40 @@
-"""gait_fitter node: /gait/cycle + /camera/mask -> /gait/joint_states, /gait/model_mask, /gait/status."""
+"""gait_fitter node: gait/cycle + camera/mask -> gait/joint_states, gait/model_mask, gait/status."""
 
 from __future__ import annotations
 
 import time
 
-from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image, JointState
 from std_msgs.msg import String
 from visualization_msgs.msg import MarkerArray
 
 from gait_common import names
 from gait_common.msgconv import stamp_to_ns
-from gait_common.node_util import (
-    QOS_LATCHED,
-    QOS_STREAM,
-    ConfigParameters,
-    Diagnostics,
-    SerialWorker,
-    declare_specs,
-    input_qos,
-    qos_warning_callbacks,
-    run_node,
-)
+from gait_common.node_util import QOS_LATCHED, QOS_STREAM, ConfigParameters, StageNode, run_node
 from gait_common.params import FITTER_PARAMS
-from gait_common.streamcheck import StampCheckConfig
-from gait_common.sync import SyncConfig
-from gait_fitter.fitting import FitterConfig
+from gait_fitter.config import FitterConfig
 from gait_fitter.processor import FitterOutputs, FitterProcessor
 from gait_msgs.msg import FrameStatus, GaitCycle
 
 
-class FitterNode(Node):
-    """Thin ROS wrapper around :class:`FitterProcessor`; processing runs on one worker thread, in order."""
+class FitterNode(StageNode):
+    """Thin ROS wrapper around :class:`FitterProcessor` (the skeleton: :class:`StageNode`).
+
+    A GaitCycle is small (a header and the recent key frames, which time the frames after it): refused at the
+    queue cap it is kept whole and handled as shed (the default :meth:`StageNode.stub`).
+    """
+
+    RECONFIGURED = 'fitter parameters changed; fitting restarted'
+    KEY_PARAMETERS = ('input_qos', 'sync_window_s', 'mask_timeout_s', 'idle_flush_s', 'clock_jump_s',
+                      'max_backlog_frames', 'camera_height_m', 'camera_pitch_rad', 'publish_model_mask',
+                      'publish_markers', 'mode', 'release', 'search_budget', 'tune_factors')
 
     def __init__(self, **kwargs) -> None:
-        super().__init__('gait_fitter', **kwargs)
-        self.params = ConfigParameters(self, FitterConfig, on_change=self._reconfigure)
-        p = declare_specs(self, FITTER_PARAMS)
-        self.mask_timeout_s = p['mask_timeout_s']
-        self.idle_flush_s = p['idle_flush_s']
+        super().__init__('gait_fitter', FITTER_PARAMS, **kwargs)
+        self.params = ConfigParameters(self, FitterConfig, on_change=self.request_reconfigure)
+        p = self.stage_params
         self.processor = FitterProcessor(
-            self.params.config, sync=SyncConfig(window_ns=int(p['sync_window_s'] * 1e9)),
-            stamps=StampCheckConfig(clock_jump_ns=int(p['clock_jump_s'] * 1e9)),
+            self.params.config, sync=self.sync_config, stamps=self.stamp_config,
             camera_height_m=p['camera_height_m'], camera_pitch_rad=p['camera_pitch_rad'],
             publish_model_mask=p['publish_model_mask'], publish_markers=p['publish_markers'])
         self.pub_js = self.create_publisher(JointState, names.TOPIC_JOINT_STATES, QOS_STREAM)
@@ -51,57 +44,17 @@ class FitterNode(Node):
         # The URDF of the fitted body, latched for late joiners (robot_state_publisher, RViz, Foxglove).
         self.pub_urdf = self.create_publisher(String, names.TOPIC_ROBOT_DESCRIPTION, QOS_LATCHED)
         self.pub_urdf.publish(String(data=self.processor.robot_description()))
-        # A GaitCycle is small (a header and the recent key frames, which time the frames after it): refused
-        # at the queue cap it is kept whole and handled as shed.
-        self.worker = SerialWorker(self._handle, max_backlog=int(p['max_backlog_frames']), stub=lambda _k, m: m,
-                                   name='gait_fitter', logger=self.get_logger(),
-                                   alive=self.context.ok)
-        self.create_subscription(GaitCycle, names.TOPIC_CYCLE, lambda m: self.worker.submit('cycle', m, sheddable=True),
-                                 QOS_STREAM)
-        self.create_subscription(Image, names.TOPIC_MASK, self._on_mask, input_qos(p['input_qos']),
-                                 event_callbacks=qos_warning_callbacks(self, names.TOPIC_MASK))
-        self.create_subscription(CameraInfo, names.TOPIC_CAMERA_INFO,
-                                 lambda m: self.worker.submit('info', m, droppable=True), input_qos(p['input_qos']))
-        self._last_input = time.monotonic()
-        self.create_timer(0.1, lambda: self.worker.submit('tick', None, coalesce=True))
-        self.diag = Diagnostics(self, 'gait_fitter', self._diag_values)
-        self._resets = 0
-        self._idle_flushed = False
+        self.subscribe(GaitCycle, names.TOPIC_CYCLE, 'cycle', self.processor.on_cycle, frames=True, qos=QOS_STREAM)
+        # A mask refused at the queue cap: its frame's status then says shed (and why), not no_mask.
+        self.subscribe(Image, names.TOPIC_MASK, 'mask', self.processor.on_mask,
+                       on_refused=lambda m: self.processor.note_dropped_mask(stamp_to_ns(m.header.stamp)))
+        self.subscribe(CameraInfo, names.TOPIC_CAMERA_INFO, 'info', self.processor.on_camera_info, activity=False)
+        self.start()
 
-    def _on_mask(self, msg) -> None:
-        if not self.worker.submit('mask', msg, droppable=True):  # refused at the queue cap: say so in its status
-            self.processor.note_dropped_mask(stamp_to_ns(msg.header.stamp))
+    def apply_config(self, config: FitterConfig) -> FitterOutputs:
+        return self.processor.reconfigure(config)
 
-    def _reconfigure(self, config: FitterConfig) -> None:
-        self.worker.submit('config', config)
-
-    def _handle(self, kind: str, msg, shed: bool) -> None:
-        p = self.processor
-        if kind == 'cycle':
-            t0 = time.perf_counter()
-            self._last_input = time.monotonic()
-            self._idle_flushed = False
-            self._publish(p.on_cycle(msg, shed=shed))
-            self.diag.timed(t0)
-        elif kind == 'mask':
-            self._last_input = time.monotonic()
-            self._publish(p.on_mask(msg))
-        elif kind == 'info':
-            p.on_camera_info(msg)
-        elif kind == 'tick':
-            idle = time.monotonic() - self._last_input
-            if idle > self.idle_flush_s and not self._idle_flushed:
-                self._idle_flushed = True
-                self._publish(p.flush())
-            elif p.sync.pending and idle > self.mask_timeout_s:
-                self._publish(p.flush_masks())
-        elif kind == 'config':
-            p.config = msg
-            p.fitter = type(p.fitter)(msg)
-            p._camera_key = None
-            self.get_logger().info('fitter parameters changed; fitting restarted')
-
-    def _publish(self, out: FitterOutputs) -> None:
+    def publish_outputs(self, out: FitterOutputs) -> None:
         # Frame by frame (JointState, model mask, status), paced when a held batch is released at once:
         # a burst of many large model masks made the transport drop the JointStates sent with it.
         masks = {(m.header.stamp.sec, m.header.stamp.nanosec): m for m in out.model_masks}
@@ -124,23 +77,12 @@ class FitterNode(Node):
             self.pub_markers.publish(m)
         if out.robot_description is not None:
             self.pub_urdf.publish(String(data=out.robot_description))
-        if self.processor.counters.resets != self._resets:
-            self._resets = self.processor.counters.resets
-            self.get_logger().warning(self.processor.last_reset_reason)
-            self.diag.warn(self.processor.last_reset_reason)
 
-    def destroy_node(self) -> None:
-        self.worker.stop()
-        super().destroy_node()
-
-    def _diag_values(self):
+    def stage_diagnostics(self) -> dict:
         c = self.processor.counters
-        d = {'frames': c.frames, 'fitted': c.fitted, 'resets': c.resets, **self.worker.diagnostics(),
-             'mean_rqi': f'{c.rqi_sum / c.fitted:.3f}' if c.fitted else 'n/a',
-             **{f'reason.{k}': v for k, v in c.by_reason.items()}}
-        if self.processor.camera_error:
-            d['camera'] = self.processor.camera_error
-        return d
+        return {'frames': c.frames, 'fitted': c.fitted,
+                'mean_rqi': f'{c.rqi_sum / c.fitted:.3f}' if c.fitted else 'n/a',
+                **{f'reason.{k}': v for k, v in c.by_reason.items()}}
 
 
 def main(args=None) -> int:

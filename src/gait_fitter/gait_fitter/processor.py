@@ -14,6 +14,7 @@ import numpy as np
 from sensor_msgs.msg import Image, JointState
 
 from gait_common import names
+from gait_common.camera import CameraModel
 from gait_common.errors import ConfigError, ImageError
 from gait_common.msgconv import camera_from_info, fill_image_msg, mask_msg_to_bool, set_stamp, stamp_to_ns
 from gait_common.streamcheck import CLOCK_JUMP, StampCheck, StampCheckConfig
@@ -91,6 +92,8 @@ class FitterProcessor:
         self._urdf_height: float | None = None
         self.camera_error = ''
         self._camera_key = None
+        #: The camera of the last valid camera_info (None: the default camera); it survives a reconfigure.
+        self._camera: CameraModel | None = None
         self.counters = FitterCounters()
         self._headers: dict[int, object] = {}
         self.last_reset_reason = ''
@@ -109,7 +112,33 @@ class FitterProcessor:
             self.camera_error = f'camera_info ignored, using the default camera: {err}'
             return
         self.camera_error = ''
+        self._camera = cam
         self.fitter.set_camera(cam)
+
+    @property
+    def pending(self) -> int:
+        """Cycles waiting for their mask."""
+        return self.sync.pending
+
+    def reconfigure(self, config: FitterConfig) -> FitterOutputs:
+        """Fit with ``config`` from now on; returns what the old fitter still held.
+
+        The frames the old fitter holds (before the first key frame, or while its searches run) are
+        released first, with the old parameters (fitted, or skipped as ``no_gait_cycle``), so each frame
+        still gets its one status. Then fitting restarts with ``config``: key frames, footprints and tuned
+        factors are forgotten; the camera from camera_info is kept. Cycles waiting for their mask stay and
+        go to the new fitter. ``robot_description`` is set when the new body's height differs.
+        """
+        out = self._convert(self.fitter.flush())
+        for st in out.statuses:
+            if st.reason == 'no_gait_cycle':
+                st.detail = 'parameters changed before the first key frame'
+        self.config = config
+        self.fitter = GaitFitter(config, camera=self._camera)
+        if self._urdf_height is not None and \
+                abs(round(float(self.fitter.person_height_m), 2) - self._urdf_height) >= 0.02:
+            out.robot_description = self.robot_description()
+        return out
 
     def on_cycle(self, msg, *, shed: bool = False) -> FitterOutputs:
         """Accept one GaitCycle. ``shed=True`` (overload) reports the frame as ``shed`` without fitting it."""

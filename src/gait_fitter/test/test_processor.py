@@ -2,16 +2,33 @@
 
 from __future__ import annotations
 
-from gait_common.msgconv import set_stamp
+import numpy as np
+from sensor_msgs.msg import CameraInfo, Image
+
+from gait_common.msgconv import fill_image_msg, set_stamp
+from gait_fitter.config import FitterConfig
 from gait_fitter.processor import FitterProcessor
 from gait_msgs.msg import GaitCycle
 
+T0 = 1_000_000_000
+PERIOD = 40_000_000
 
-def _cycle(i: int, stamp: int) -> GaitCycle:
+
+def _cycle(i: int, stamp: int | None = None) -> GaitCycle:
     m = GaitCycle()
-    set_stamp(m.header.stamp, stamp)
+    set_stamp(m.header.stamp, T0 + i * PERIOD if stamp is None else stamp)
     m.frame_index = i
     m.status = 'ok'
+    m.half_period_s = float('nan')
+    return m
+
+
+def _mask(i: int) -> Image:
+    m = Image()
+    set_stamp(m.header.stamp, T0 + i * PERIOD)
+    a = np.zeros((120, 160), np.uint8)
+    a[20:110, 70:90] = 255
+    fill_image_msg(m, a)
     return m
 
 
@@ -36,3 +53,33 @@ def test_the_dropped_mask_memory_is_bounded():
     for k in range(1500):
         p.note_dropped_mask(k)
     assert len(p._dropped_masks) == 1000 and 1499 in p._dropped_masks and 0 not in p._dropped_masks
+
+
+def test_reconfigure_releases_what_the_old_fitter_held_and_fits_on_with_the_new_config():
+    p = FitterProcessor()
+    info = CameraInfo(width=160, height=120, k=[200.0, 0.0, 80.0, 0.0, 200.0, 60.0, 0.0, 0.0, 1.0])
+    p.on_camera_info(info)
+    p.robot_description()  # the node latches the URDF at start-up
+    statuses = []
+    for i in range(5):  # no key frame yet: the fitter holds them
+        statuses += p.on_mask(_mask(i)).statuses + p.on_cycle(_cycle(i)).statuses
+    assert statuses == []
+    assert p.on_cycle(_cycle(5)).statuses == [] and p.pending == 1  # waits for its mask
+    new = FitterConfig(hold_max_frames=2, default_height_m=1.5)
+    out = p.reconfigure(new)
+    # Every frame the old fitter held gets its status now, once, saying why.
+    assert [s.frame_index for s in out.statuses] == [0, 1, 2, 3, 4]
+    assert {s.reason for s in out.statuses} == {'no_gait_cycle'}
+    assert all('parameters changed' in s.detail for s in out.statuses)
+    # The new body's URDF is handed out, and the camera from camera_info survives the restart.
+    assert out.robot_description is not None and p.fitter.person_height_m == 1.5
+    assert p.config is new and p.fitter.config is new
+    assert np.allclose(p.fitter.camera.K, np.reshape(info.k, (3, 3)))
+    # The frame that waited for its mask goes to the new fitter, which holds at most 2 frames.
+    late = p.on_mask(_mask(5)).statuses
+    for i in (6, 7):
+        late += p.on_mask(_mask(i)).statuses + p.on_cycle(_cycle(i)).statuses
+    assert [s.frame_index for s in late] == [5]
+    assert late[0].reason == 'no_gait_cycle' and 'hold_max_frames=2' in late[0].detail
+    assert [s.frame_index for s in p.flush().statuses] == [6, 7]
+    assert p.counters.frames == 8

@@ -79,14 +79,39 @@ class KeyframeProcessor:
         self.clock = FrameClock()
         self._frames: OrderedDict[int, int] = OrderedDict()
 
+    @property
+    def pending(self) -> int:
+        """Tracks waiting for their mask."""
+        return self.sync.pending
+
+    def reconfigure(self, events: EventConfig | None = None, footprints: FootprintConfig | None = None,
+                    support: SupportConfig | None = None) -> None:
+        """Detect with the given configs from now on (None keeps that part's current config).
+
+        Event detection restarts: candidates not yet confirmed, the frame clock, the support history,
+        the footprint detector and the recent events that GaitCycle carries are those of the old
+        parameters and are forgotten. Tracks already waiting for their mask stay and get their GaitCycle
+        (under the new parameters) when it comes; the stamp check and the counters carry on.
+        """
+        if events is not None:
+            self.event_config = events
+        if footprints is not None:
+            self.footprint_config = footprints
+        self.events = GaitEventDetector(self.event_config)
+        self.support = DoubleSupportRefiner(support or self.support.config)
+        self._restart_detection()
+
     def reset(self, *, keep_masks_near_ns: int | None = None) -> None:
-        """Forget the stream (a clock jump, a parameter change); masks near ``keep_masks_near_ns`` stay."""
+        """Forget the stream (a clock jump); masks near ``keep_masks_near_ns`` stay."""
+        self.sync.reset(keep_near_ns=keep_masks_near_ns, span_ns=self.stamps.config.clock_jump_ns)
+        self._restart_detection()
+
+    def _restart_detection(self) -> None:
         self.events.reset()
         self.support.reset()
         self.clock.reset()
         self._frames.clear()
         self.feet = FootprintDetector(self.footprint_config)
-        self.sync.reset(keep_near_ns=keep_masks_near_ns, span_ns=self.stamps.config.clock_jump_ns)
         self._key_frames.clear()
         self._footprints.clear()
         self._peaks.clear()

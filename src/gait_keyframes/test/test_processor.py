@@ -8,6 +8,7 @@ import numpy as np
 from sensor_msgs.msg import Image
 
 from gait_common.msgconv import set_stamp
+from gait_keyframes.events import EventConfig
 from gait_keyframes.processor import KeyframeProcessor
 from gait_msgs.msg import Tracks
 
@@ -96,3 +97,46 @@ def test_a_shed_frame_with_a_problem_keeps_its_reason():
     p.on_mask(_mask(0))
     (c,) = p.on_tracks(m, shed=True).cycles
     assert c.status == 'bad_encoding'
+
+
+def _feed(p: KeyframeProcessor, frames) -> list:
+    cycles = []
+    for i in frames:
+        cycles += p.on_mask(_mask(i)).cycles
+        cycles += p.on_tracks(_tracks(i)).cycles
+    return cycles
+
+
+def test_reconfigure_restarts_event_detection_with_the_new_config():
+    """After reconfigure the new thresholds decide (a prominence above the 5 px bob: no key frame), the
+    recent events are forgotten, and the Tracks waiting for its mask still gets its one GaitCycle."""
+    p, control = KeyframeProcessor(), KeyframeProcessor()
+    for q in (p, control):
+        _feed(q, range(72))
+        assert q.counters.key_frames >= 2
+        assert q.on_tracks(_tracks(72)).cycles == []  # waits for its mask
+    footprints = p.footprint_config
+    strict = EventConfig(min_prominence_px=50.0)
+    p.reconfigure(events=strict)
+    assert p.event_config == strict and p.footprint_config is footprints
+    (c72,) = p.on_mask(_mask(72)).cycles
+    assert c72.frame_index == 72 and c72.status == 'ok' and list(c72.key_frames) == []
+    key_frames = p.counters.key_frames
+    cycles = _feed(p, range(73, 180))
+    assert [c.frame_index for c in cycles] == list(range(73, 180))
+    assert p.counters.key_frames == key_frames and p.counters.frames == 180
+    # The same frames without the change give key frames: the test sees the new threshold, not a quiet stream.
+    control.on_mask(_mask(72))
+    _feed(control, range(73, 180))
+    assert control.counters.key_frames >= key_frames + 3
+
+
+def test_after_reconfigure_events_carry_the_frame_indices_of_the_stream():
+    p = KeyframeProcessor()
+    _feed(p, range(60))
+    p.reconfigure(events=EventConfig(min_prominence_px=2.0))
+    cycles = _feed(p, range(60, 180))
+    kfs = [k.frame_index for k in cycles[-1].key_frames]
+    assert len(kfs) >= 4 and all(60 <= k < 180 for k in kfs)
+    # Valleys of the bob (image y maximum) are at multiples of 2 * HALF frames.
+    assert all(min(k % (2 * HALF), 2 * HALF - k % (2 * HALF)) <= 1 for k in kfs), kfs

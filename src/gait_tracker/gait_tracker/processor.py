@@ -50,6 +50,25 @@ class TrackerProcessor:
         self._next_index = 0
         self.last_reset_reason = ''
 
+    @property
+    def config(self) -> TrackerConfig:
+        """The tracker parameters in effect."""
+        return self.tracker.config
+
+    @property
+    def pending(self) -> int:
+        """Images waiting for their mask."""
+        return self.sync.pending
+
+    def reconfigure(self, config: TrackerConfig) -> None:
+        """Track with ``config`` from now on.
+
+        The tracks restart (the live tracks, the stabilising homography and the trajectory are those of
+        the old parameters); images already waiting for their mask stay and are tracked with the new
+        parameters once their mask comes, and the frame numbering and the stamp check carry on.
+        """
+        self.tracker = FeatureTracker(config)
+
     def on_image(self, msg, *, shed: bool = False) -> list[Tracks]:
         """Accept one image; returns the Tracks released now (possibly for earlier images).
 
@@ -86,9 +105,13 @@ class TrackerProcessor:
         """Accept one mask message (sensor_msgs/Image mono8)."""
         return self._release(self.sync.add_mask(stamp_to_ns(msg.header.stamp), msg))
 
-    def flush(self) -> list[Tracks]:
-        """Release every image still waiting for its mask (end of stream or mask timeout)."""
+    def flush_masks(self) -> list[Tracks]:
+        """Release the images waiting for a mask that did not come (live mask timeout)."""
         return self._release(self.sync.flush())
+
+    def flush(self) -> list[Tracks]:
+        """End of stream: release every image still waiting for its mask."""
+        return self.flush_masks()
 
     def _release(self, released) -> list[Tracks]:
         return [self._process(p, mask_msg) for _, p, mask_msg in released]

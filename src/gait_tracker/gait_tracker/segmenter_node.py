@@ -19,6 +19,7 @@ from gait_common.node_util import (
     input_qos,
     qos_warning_callbacks,
     run_node,
+    start_up,
 )
 from gait_common.params import INPUT_QOS, ParamSpec
 from gait_tracker.segmentation import Segmenter, SegmenterConfig, read_video
@@ -66,7 +67,7 @@ class SegmenterNode(Node):
         self.images = self.masks = self.rejected = 0
         self.diag = Diagnostics(self, 'gait_segmenter', self._diag_values)
         bg = f'learned from {len(self._background)} frames of {path}' if path else 'running model'
-        self.get_logger().info(f'segmenting {names.TOPIC_IMAGE} -> {names.TOPIC_MASK} ({bg})')
+        start_up(self, ('input_qos', 'background_video'), note=f'background: {bg}')
 
     def _make_segmenter(self, config: SegmenterConfig) -> Segmenter:
         seg = Segmenter(config)

@@ -6,6 +6,7 @@ from sensor_msgs.msg import Image
 
 from gait_common.msgconv import fill_image_msg, set_stamp
 from gait_tracker.processor import TrackerProcessor
+from gait_tracker.tracking import TrackerConfig
 
 MS = 1_000_000
 T0 = 1_700_000_000 * 1_000_000_000
@@ -126,3 +127,22 @@ def test_every_image_has_exactly_one_output_under_random_faults():
             out += p.on_mask(mask(i))
     out += p.flush()
     assert [t.frame_index for t in out] == list(range(n))
+
+
+def test_reconfigure_restarts_the_tracks_with_the_new_config_and_keeps_waiting_images():
+    p = TrackerProcessor()
+    before = run(p, [(image(i), mask(i)) for i in range(3)])
+    assert max(before[-1].ages) == 2 and len(before[-1].ids) > 8
+    assert p.on_image(image(3)) == [] and p.pending == 1  # waits for its mask
+    new = TrackerConfig(max_corners_per_tile=2, max_background_corners=0)
+    p.reconfigure(new)
+    assert p.config == new
+    out = p.on_mask(mask(3))
+    out += run(p, [(image(4), mask(4)), (image(4, seed=9), mask(4))])
+    # The waiting image is tracked by the new tracker: new tracks (age 0), at most 2 x 2 tiles x 2 corners.
+    assert [t.frame_index for t in out] == [3, 4, 5]
+    assert out[0].status == 'ok' and max(out[0].ages) == 0 and 0 < len(out[0].ids) <= 8
+    assert max(out[1].ages) == 1 and len(out[1].ids) <= 8
+    # The stamp check carries on: the same stamp again is still a duplicate.
+    assert out[2].status == 'duplicate_stamp'
+    assert p.counters.images == 6 and p.counters.resets == 0
