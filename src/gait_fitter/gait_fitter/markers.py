@@ -16,6 +16,7 @@ identity pose, scale 1, one colour per part (left limbs blue-ish, right limbs re
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Sequence
 
 import numpy as np
 from builtin_interfaces.msg import Time
@@ -83,15 +84,15 @@ def superquadric_mesh(sq: Superquadric, n_theta: int = DEFAULT_N_THETA,
     return vertices, tris[keep]
 
 
-def _points_kwargs(xyz: list) -> list:
+def _points_kwargs(xyz: Sequence[Sequence[float]]) -> list[Point]:
     return [Point(x=x, y=y, z=z) for x, y, z in xyz]
 
 
-def _points_slots(xyz: list) -> list:
+def _points_slots(xyz: Sequence[Sequence[float]]) -> list[Point]:
     # Fills the generated class's slots directly (what its property setters do when field checks are off):
     # ~5x faster than Point(x=, y=, z=) for the ~10^4 points of a body.
     new = Point.__new__
-    out = []
+    out: list[Point] = []
     append = out.append
     for x, y, z in xyz:
         p = new(Point)
@@ -103,7 +104,7 @@ def _points_slots(xyz: list) -> list:
     return out
 
 
-def _choose_points_builder():
+def _choose_points_builder() -> Callable[[Sequence[Sequence[float]]], list[Point]]:
     """The slot fast path if this rosidl generation supports it (checked once), else the constructor."""
     if not {'_x', '_y', '_z', '_check_fields'} <= set(getattr(Point, '__slots__', ())):
         return _points_kwargs
@@ -118,7 +119,7 @@ def _choose_points_builder():
 _make_points = _choose_points_builder()
 
 
-def _stamp(stamp) -> Time:
+def _stamp(stamp: Time | int | np.integer) -> Time:
     if isinstance(stamp, (int, np.integer)):
         sec, nsec = divmod(int(stamp), 1_000_000_000)
         return Time(sec=sec, nanosec=nsec)
@@ -146,8 +147,8 @@ class BodyMarkers:
             raise ValueError(msg)
         self.body = body
         self.ns = ns
-        self._vertices = []  # part frame, (V, 3) each
-        self._corners = []   # triangle corner -> vertex index, (3T,) each
+        self._vertices: list[np.ndarray] = []  # part frame, (V, 3) each
+        self._corners: list[np.ndarray] = []   # triangle corner -> vertex index, (3T,) each
         for part in body.parts:
             v, t = superquadric_mesh(part.shape, n_theta, n_phi)
             self._vertices.append(v)
@@ -166,13 +167,13 @@ class BodyMarkers:
             msg = f'pose must be a finite (12,) array, got shape {p.shape}'
             raise ValueError(msg)
         T = forward_kinematics(p, self.body).part_transforms
-        out = []
+        out: list[np.ndarray] = []
         for name, v, c in zip(PART_NAMES, self._vertices, self._corners, strict=True):
             M = T[name]
             out.append((v @ M[:3, :3].T + M[:3, 3])[c])
         return out
 
-    def make(self, pose: np.ndarray, stamp, frame_id: str = GROUND_FRAME) -> MarkerArray:
+    def make(self, pose: np.ndarray, stamp: Time | int, frame_id: str = GROUND_FRAME) -> MarkerArray:
         """The MarkerArray of ``pose``.
 
         Parameters
@@ -202,7 +203,7 @@ class BodyMarkers:
         return arr
 
 
-def body_markers(pose: np.ndarray, body: BodyShape, *, frame_id: str = GROUND_FRAME, stamp,
+def body_markers(pose: np.ndarray, body: BodyShape, *, frame_id: str = GROUND_FRAME, stamp: Time | int,
                  ns: str = 'gait_body') -> MarkerArray:
     """One-shot :meth:`BodyMarkers.make` (rebuilds the meshes; keep a :class:`BodyMarkers` for a stream)."""
     return BodyMarkers(body, ns=ns).make(pose, stamp, frame_id)
