@@ -6,6 +6,7 @@ cleanly on SIGINT. The nodes run as processes on an isolated ROS_DOMAIN_ID with 
 from __future__ import annotations
 
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -15,7 +16,8 @@ from pathlib import Path
 import pytest
 
 from gait_bringup.live import find_executable
-from gait_bringup.pipeline import Pipeline, load_params
+from gait_bringup.pipeline import Pipeline, default_params_file, load_params
+from gait_common import names
 from gait_common.errors import ConfigError
 
 pytestmark = pytest.mark.live
@@ -109,6 +111,115 @@ def test_parameter_of_the_wrong_type_is_refused_without_a_traceback(assignment):
     assert proc.returncode in (0, 2), (proc.returncode, err)
     if proc.returncode == 2:
         assert assignment.split(':=')[0] in err
+
+
+# -- a misspelt parameter -------------------------------------------------------------------------
+# (package, executable, node name, YAML body under ros__parameters, the misspelt key, the nearest valid name)
+MISSPELT = [
+    ('gait_tracker', 'tracker', 'gait_tracker', 'window_pxx: 7', 'window_pxx', 'window_px'),
+    ('gait_keyframes', 'keyframes', 'gait_keyframes', 'events:\n      min_prominance_px: 2.0',
+     'events.min_prominance_px', 'events.min_prominence_px'),
+    ('gait_fitter', 'fitter', 'gait_fitter', 'camera_hieght_m: 1.2', 'camera_hieght_m', 'camera_height_m'),
+    ('gait_tracker', 'segmenter', 'gait_segmenter', "backgroud_video: ''", 'backgroud_video', 'background_video'),
+]
+
+
+@pytest.mark.parametrize('case', MISSPELT, ids=[c[1] for c in MISSPELT])
+def test_a_misspelt_parameter_in_a_params_file_is_refused_naming_the_nearest(case, tmp_path):
+    """rclpy ignores an override no declared parameter matches; the node refuses it instead (exit 2)."""
+    package, executable, node, body, key, nearest = case
+    p = tmp_path / 'typo.yaml'
+    p.write_text(f'{node}:\n  ros__parameters:\n    input_qos: reliable\n    {body}\n')
+    res = ros2_run(package, executable, '--params-file', str(p))
+    assert 'Traceback' not in res.stdout + res.stderr, res.stdout + res.stderr
+    assert res.returncode == 2, (res.returncode, res.stdout, res.stderr)
+    assert f"unknown parameter '{key}'" in res.stderr and f"did you mean '{nearest}'" in res.stderr, res.stderr
+    assert str(p) in res.stderr and f'/{node}' in res.stderr, res.stderr
+    assert '[INFO]' not in res.stdout + res.stderr, 'a refused node must not say it started'
+
+
+def test_a_misspelt_parameter_given_with_p_or_for_all_nodes_is_refused(tmp_path):
+    res = ros2_run('gait_fitter', 'fitter', '-p', 'moed:=per_frame')
+    assert res.returncode == 2 and "unknown parameter 'moed'" in res.stderr and "'mode'" in res.stderr, res.stderr
+    p = tmp_path / 'all.yaml'
+    p.write_text('/**:\n  ros__parameters:\n    input_qso: reliable\n')
+    res = ros2_run('gait_tracker', 'tracker', '--params-file', str(p))
+    assert res.returncode == 2 and "unknown parameter 'input_qso'" in res.stderr and "'input_qos'" in res.stderr
+
+
+# -- the start-up line --------------------------------------------------------------------------------
+#: executable -> (package, node name, subscriptions (topic, QoS with input_qos:=reliable), publications)
+START_UP = {
+    'tracker': ('gait_tracker', 'gait_tracker',
+                [(names.TOPIC_IMAGE, 'reliable, keep_all'), (names.TOPIC_MASK, 'reliable, keep_all')],
+                [names.TOPIC_TRACKS]),
+    'keyframes': ('gait_keyframes', 'gait_keyframes',
+                  [(names.TOPIC_TRACKS, 'reliable, keep_all'), (names.TOPIC_MASK, 'reliable, keep_all'),
+                   (names.TOPIC_CAMERA_INFO, 'reliable, keep_all')],
+                  [names.TOPIC_CYCLE, names.TOPIC_KEY_FRAMES, names.TOPIC_FOOTPRINTS]),
+    'fitter': ('gait_fitter', 'gait_fitter',
+               [(names.TOPIC_CYCLE, 'reliable, keep_all'), (names.TOPIC_MASK, 'reliable, keep_all'),
+                (names.TOPIC_CAMERA_INFO, 'reliable, keep_all')],
+               [names.TOPIC_JOINT_STATES, names.TOPIC_MODEL_MASK, names.TOPIC_STATUS, names.TOPIC_MARKERS,
+                f'{names.TOPIC_ROBOT_DESCRIPTION} [transient_local]']),
+    'segmenter': ('gait_tracker', 'gait_segmenter', [(names.TOPIC_IMAGE, 'reliable, keep_all')], [names.TOPIC_MASK]),
+}
+INFO_LINE = re.compile(r'^\[INFO\] \[(\d+\.\d+)\] \[([\w.]+)\]: (.*)$', re.MULTILINE)
+
+
+def _start_up_lines(text: str, logger: str) -> list[str]:
+    return [m.group(3) for m in INFO_LINE.finditer(text) if m.group(2) == logger and m.group(3).startswith('started: ')]
+
+
+def test_each_node_logs_one_start_up_line_with_its_topics_qos_parameters_and_params_file(tmp_path):
+    """Started as a user would (ros2 run, the package's parameter file, a namespace): one INFO line in the ROS
+    logging format names the resolved topics with their QoS, the key parameters and the parameter file."""
+    params_file = str(default_params_file())
+    procs = {}
+    for exe, (package, _, _, _) in START_UP.items():
+        log = open(tmp_path / f'{exe}.log', 'w+')  # noqa: SIM115 - closed below
+        cmd = [ros2(), 'run', package, exe, '--ros-args', '--params-file', params_file, '-r', '__ns:=/cam1',
+               '-p', 'input_qos:=reliable']
+        procs[exe] = (subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=_env(),
+                                       stdin=subprocess.DEVNULL), log)
+    texts: dict[str, str] = {}
+    try:
+        deadline = time.monotonic() + START_TIMEOUT_S
+        while time.monotonic() < deadline and len(texts) < len(procs):
+            for exe, (proc, log) in procs.items():
+                log.flush()
+                text = (tmp_path / f'{exe}.log').read_text()
+                if _start_up_lines(text, f'cam1.{START_UP[exe][1]}'):
+                    texts[exe] = text
+                else:
+                    assert proc.poll() is None, (exe, text)
+            time.sleep(0.2)
+    finally:
+        for proc, log in procs.values():
+            if proc.poll() is None:
+                proc.send_signal(signal.SIGINT)
+            try:
+                proc.wait(timeout=15)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+            log.close()
+    assert set(texts) == set(procs), {exe: (tmp_path / f'{exe}.log').read_text()[-2000:] for exe in procs}
+    for exe, (_, node, subs, pubs) in START_UP.items():
+        (line,) = _start_up_lines(texts[exe], f'cam1.{node}')
+        assert len(INFO_LINE.findall(texts[exe])) == 1, texts[exe]
+        subscribed, published = line.split('; ')[:2]
+        assert subscribed.startswith('started: subscribes '), line
+        assert published.startswith('publishes '), line
+        for topic, qos in subs:
+            assert f'/cam1/{topic} [{qos}]' in subscribed, (exe, topic, line)
+        for topic in pubs:
+            assert f'/cam1/{topic}' in published, (exe, topic, line)
+        assert f'{names.TOPIC_DIAGNOSTICS}' in published and '/parameter_events' not in published, line
+        assert 'input_qos=reliable' in line, line
+        assert line.endswith(f'parameter file {params_file}') or f'parameter file {params_file};' in line, line
+    assert 'mode=keyframe' in texts['fitter'] and 'max_backlog_frames=30' in texts['tracker']
+    assert 'background: running model' in texts['segmenter']
 
 
 def test_pipeline_refuses_the_same_values():
@@ -259,6 +370,24 @@ def test_each_parameter_of_a_batch_is_judged_on_its_own(rclpy_node, running):
     """SetParameters applies each parameter on its own: the good one is set, the bad one refused."""
     good, bad = set_params(rclpy_node, 'gait_fitter', knee_init=1.1, knee_min=5.0)
     assert good.successful and not bad.successful and 'knee' in bad.reason
+
+
+def test_a_node_started_without_a_params_file_says_so(running):
+    """The start-up line of the nodes started with no arguments: default topics, best-effort camera input."""
+    def full_logs() -> dict[str, str]:
+        for p in running.values():
+            p.log.flush()
+        return {n: Path(p.log.name).read_text() for n, p in running.items()}
+
+    deadline = time.monotonic() + START_TIMEOUT_S
+    logs = full_logs()
+    while time.monotonic() < deadline and not all(_start_up_lines(logs[n], node) for n, (_, node) in NODES.items()):
+        time.sleep(0.2)
+        logs = full_logs()
+    for name, (_, node) in NODES.items():
+        (line,) = _start_up_lines(logs[name], node)
+        assert line.endswith('parameter file none'), line
+        assert 'input_qos=sensor_data' in line and f'/{names.TOPIC_MASK} [best_effort, keep_last 5]' in line, line
 
 
 def test_nodes_stop_cleanly_on_sigint(running):
