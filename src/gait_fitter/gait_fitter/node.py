@@ -17,7 +17,7 @@ from gait_fitter.processor import FitterOutputs, FitterProcessor
 from gait_msgs.msg import FrameStatus, GaitCycle
 
 
-class FitterNode(StageNode):
+class FitterNode(StageNode[FitterProcessor]):
     """Thin ROS wrapper around :class:`FitterProcessor` (the skeleton: :class:`StageNode`).
 
     A GaitCycle is small (a header and the recent key frames, which time the frames after it): refused at the

@@ -9,6 +9,7 @@ import math
 import threading
 from collections import OrderedDict
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from sensor_msgs.msg import Image, JointState
@@ -87,15 +88,15 @@ class FitterProcessor:
         self.camera_pitch_rad = camera_pitch_rad
         self.publish_model_mask = publish_model_mask
         self.publish_markers = publish_markers
-        self._markers = None
+        self._markers: tuple[Any, Any] | None = None  # (body, its BodyMarkers)
         #: Standing height (m) of the body whose URDF was last handed out; the URDF follows the fit.
         self._urdf_height: float | None = None
         self.camera_error = ''
-        self._camera_key = None
+        self._camera_key: tuple[tuple[float, ...], int, int] | None = None
         #: The camera of the last valid camera_info (None: the default camera); it survives a reconfigure.
         self._camera: CameraModel | None = None
         self.counters = FitterCounters()
-        self._headers: dict[int, object] = {}
+        self._headers: dict[int, Any] = {}  # frame index -> std_msgs/Header
         self.last_reset_reason = ''
         #: Stamps of masks the node dropped at its queue cap (bounded; written by the subscription thread).
         self._dropped_masks: OrderedDict[int, None] = OrderedDict()
@@ -220,6 +221,7 @@ class FitterProcessor:
             self.counters.by_reason[r.reason] = self.counters.by_reason.get(r.reason, 0) + 1
             if not r.fitted:
                 continue
+            assert r.pose is not None, 'a fitted result carries its pose'
             self.counters.fitted += 1
             self.counters.rqi_sum += float(r.rqi)
             js = JointState()

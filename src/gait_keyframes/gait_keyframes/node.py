@@ -14,7 +14,7 @@ from gait_keyframes.support import SupportConfig
 from gait_msgs.msg import Footprint, GaitCycle, KeyFrame, Tracks
 
 
-class KeyframesNode(StageNode):
+class KeyframesNode(StageNode[KeyframeProcessor]):
     """Thin ROS wrapper around :class:`KeyframeProcessor` (the skeleton: :class:`StageNode`).
 
     A frame shed here still gets its GaitCycle (status ``shed``), so the fitter reports it.

@@ -12,7 +12,7 @@ from gait_tracker.processor import TrackerProcessor
 from gait_tracker.tracking import TrackerConfig
 
 
-class TrackerNode(StageNode):
+class TrackerNode(StageNode[TrackerProcessor]):
     """Thin ROS wrapper around :class:`TrackerProcessor` (the skeleton: :class:`StageNode`)."""
 
     RECONFIGURED = 'tracker parameters changed; tracks restarted'

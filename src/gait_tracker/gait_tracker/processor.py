@@ -120,21 +120,22 @@ class TrackerProcessor:
         status, detail = p.status, p.detail
         mask = None
         result: TrackerOutput | None = None
-        if status == STATUS_OK:
+        gray = p.gray
+        if status == STATUS_OK and gray is not None:  # an image with status ok was decoded
             if mask_msg is None:
                 status, detail = 'no_mask', 'no mask with this stamp arrived within the sync window'
             else:
                 try:
                     mask = mask_msg_to_bool(mask_msg)
-                    if mask.shape != p.gray.shape:
+                    if mask.shape != gray.shape:
                         status = 'size_mismatch'
                         detail = (f'mask is {mask.shape[1]}x{mask.shape[0]}, image is '
-                                  f'{p.gray.shape[1]}x{p.gray.shape[0]}')
+                                  f'{gray.shape[1]}x{gray.shape[0]}')
                         mask = None
                 except ImageError as err:
                     status, detail, mask = err.reason, 'mask: ' + err.detail, None
             # Track even without a usable mask, so tracks and the trajectory survive a mask gap.
-            result = self.tracker.step(p.gray, mask)
+            result = self.tracker.step(gray, mask)
         return self._to_msg(p, result, status, detail, mask is not None)
 
     def _to_msg(self, p: _Pending, r: TrackerOutput | None, status: str, detail: str, has_mask: bool) -> Tracks:
