@@ -9,11 +9,22 @@ from pathlib import Path
 import yaml
 
 from gait_common import names
-from gait_common.config import config_from_params
+from gait_common.config import config_from_params, param_names
 from gait_common.errors import ConfigError
-from gait_common.params import CAMERA_HEIGHT, CAMERA_PITCH, CLOCK_JUMP, PUBLISH_MARKERS, PUBLISH_MODEL_MASK, SYNC_WINDOW
+from gait_common.params import (
+    CAMERA_HEIGHT,
+    CAMERA_PITCH,
+    CLOCK_JUMP,
+    FITTER_PARAMS,
+    KEYFRAMES_PARAMS,
+    PUBLISH_MARKERS,
+    PUBLISH_MODEL_MASK,
+    SYNC_WINDOW,
+    TRACKER_PARAMS,
+)
 from gait_common.streamcheck import StampCheckConfig
 from gait_common.sync import SyncConfig
+from gait_common.validate import check_keys
 from gait_fitter.fitting import FitterConfig
 from gait_fitter.processor import FitterProcessor
 from gait_keyframes.events import EventConfig
@@ -25,6 +36,29 @@ from gait_tracker.tracking import TrackerConfig
 
 #: Node names as in config/gait.yaml.
 NODE_TRACKER, NODE_KEYFRAMES, NODE_FITTER = 'gait_tracker', 'gait_keyframes', 'gait_fitter'
+#: Per node: its node-level parameters, and its config classes with their parameter prefixes.
+NODE_PARAMS = {
+    NODE_TRACKER: (TRACKER_PARAMS, ((TrackerConfig, ''),)),
+    NODE_KEYFRAMES: (KEYFRAMES_PARAMS,
+                     ((EventConfig, 'events.'), (FootprintConfig, 'footprints.'), (SupportConfig, 'support.'))),
+    NODE_FITTER: (FITTER_PARAMS, ((FitterConfig, ''),)),
+}
+
+
+def node_param_names(node: str) -> list[str]:
+    """Every parameter ``node`` (one of :data:`NODE_PARAMS`) declares."""
+    specs, configs = NODE_PARAMS[node]
+    return [s.name for s in specs] + [n for cls, prefix in configs for n in param_names(cls, prefix)]
+
+
+def _spec_names(node: str) -> set[str]:
+    return {s.name for s in NODE_PARAMS[node][0]}
+
+
+def check_node_params(params: dict[str, dict], *, source: str) -> None:
+    """Refuse a parameter that a gait node does not have (a typo would otherwise be ignored), naming the nearest."""
+    for node in NODE_PARAMS:
+        check_keys(node_param_names(node), params.get(node, {}), where=f'{source} ({node})')
 
 
 def default_params_file() -> Path:
@@ -55,6 +89,7 @@ def load_params(path: str | Path | None = None) -> dict[str, dict]:
     for node, body in data.items():
         params = (body or {}).get('ros__parameters', {}) if isinstance(body, dict) else {}
         out[node.lstrip('/')] = _flatten(params)
+    check_node_params(out, source=p.name)
     return out
 
 
@@ -92,8 +127,9 @@ class Pipeline:
         pt = self.params.get(NODE_TRACKER, {})
         pk = self.params.get(NODE_KEYFRAMES, {})
         pf = self.params.get(NODE_FITTER, {})
+        check_node_params(self.params, source='parameters')
         sync, stamps = _common(pt)
-        self.tracker = TrackerProcessor(config_from_params(TrackerConfig, pt), sync=sync, stamps=stamps)
+        self.tracker = TrackerProcessor(config_from_params(TrackerConfig, pt, others=_spec_names(NODE_TRACKER)), sync=sync, stamps=stamps)
         sync, stamps = _common(pk)
         self.keyframes = KeyframeProcessor(
             config_from_params(EventConfig, pk, prefix='events.'),
@@ -102,7 +138,7 @@ class Pipeline:
             support=config_from_params(SupportConfig, pk, prefix='support.'))
         sync, stamps = _common(pf)
         self.fitter = FitterProcessor(
-            config_from_params(FitterConfig, pf), sync=sync, stamps=stamps,
+            config_from_params(FitterConfig, pf, others=_spec_names(NODE_FITTER)), sync=sync, stamps=stamps,
             camera_height_m=CAMERA_HEIGHT.value(pf), camera_pitch_rad=CAMERA_PITCH.value(pf),
             publish_model_mask=PUBLISH_MODEL_MASK.value(pf), publish_markers=PUBLISH_MARKERS.value(pf))
         self.times = StageTimes()

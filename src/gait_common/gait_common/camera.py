@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import math
-from dataclasses import MISSING, dataclass, field
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from gait_common.errors import ConfigError
-from gait_common.validate import ranged, validate
+from gait_common.validate import limits, ranged, validate
 
 #: Focal length of the documented default camera, as a multiple of the image width (about 45 deg FOV).
 DEFAULT_FOCAL_PER_WIDTH = 1.2
@@ -37,8 +37,8 @@ class CameraModel:
     """
 
     K: np.ndarray
-    width: int = ranged(MISSING, 1)
-    height: int = ranged(MISSING, 1)
+    width: int = field(metadata=limits(1))
+    height: int = field(metadata=limits(1))
     height_m: float = ranged(DEFAULT_CAMERA_HEIGHT_M, 0.0, lo_open=True)
     pitch_rad: float = ranged(0.0, -math.pi / 2, math.pi / 2, lo_open=True, hi_open=True)
     R_cw: np.ndarray = field(init=False, repr=False, compare=False)

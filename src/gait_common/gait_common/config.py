@@ -1,41 +1,35 @@
-"""Build frozen config dataclasses from flat parameter dictionaries (ROS parameters, YAML)."""
+"""Build frozen config dataclasses from flat parameter dictionaries (ROS parameters, YAML); refuse unknown keys."""
 
 from __future__ import annotations
 
 import dataclasses
-import typing
+from collections.abc import Collection, Mapping
+from typing import Any, TypeVar
 
 from gait_common.errors import ConfigError
+from gait_common.validate import Range, check_keys, check_value
+
+__all__ = ['check_keys', 'config_from_params', 'param_names']
+
+T = TypeVar('T')
 
 
-def coerce(value, typ):
-    """Turn a parameter value (lists, ints for floats) into what a config field of type ``typ`` holds."""
-    if isinstance(value, (list, tuple)):
-        return tuple(value)
-    if typ is float and isinstance(value, int) and not isinstance(value, bool):
-        return float(value)
-    if typ is int and isinstance(value, float) and value.is_integer():
-        return int(value)
-    return value
+def param_names(cls: type, prefix: str = '') -> list[str]:
+    """The parameter names of config class ``cls``: ``prefix`` + each init field."""
+    return [prefix + f.name for f in dataclasses.fields(cls) if f.init]
 
 
-def field_types(cls) -> dict[str, typing.Any]:
-    hints = typing.get_type_hints(cls)
-    return {f.name: hints.get(f.name, object) for f in dataclasses.fields(cls) if f.init}
+def config_from_params(cls: type[T], params: Mapping[str, Any], *, prefix: str = '', where: str = 'parameters',
+                       others: Collection[str] = ()) -> T:
+    """``cls(**values)`` from the ``prefix``-ed keys of ``params``, validated by the class.
 
-
-def config_from_params(cls, params: dict, *, prefix: str = ''):
-    """``cls(**values)`` from the ``prefix``-ed keys of ``params``; unknown keys under the prefix are refused."""
-    types = field_types(cls)
-    values = {}
-    for key, value in params.items():
-        if not key.startswith(prefix):
-            continue
-        name = key[len(prefix):]
-        if '.' in name:
-            continue
-        if name in types:
-            values[name] = coerce(value, types[name])
+    Every key under ``prefix`` must name a field of ``cls``, except the names in ``others`` (parameters of the
+    same node read elsewhere, e.g. node-level ones); any other is refused with a :class:`ConfigError` naming it,
+    the nearest field and ``where`` (e.g. ``'gait.yaml (gait_tracker)'``).
+    """
+    mine = {key: value for key, value in params.items() if key.startswith(prefix) and key not in others}
+    check_keys(param_names(cls, prefix), mine, where=where)
+    values = {key[len(prefix):]: value for key, value in mine.items()}
     try:
         return cls(**values)
     except TypeError as err:
@@ -43,14 +37,9 @@ def config_from_params(cls, params: dict, *, prefix: str = ''):
         raise ConfigError(msg) from None
 
 
-def check_int(name: str, value, lo: int, hi: int | None = None) -> None:
-    """Raise ConfigError naming ``name`` unless ``value`` is an int (not a bool) in ``[lo, hi]``."""
-    import numpy as np
+def check_int(name: str, value: Any, lo: int, hi: int | None = None) -> None:
+    """Raise ConfigError naming ``name`` unless ``value`` is an int (not a bool) in ``[lo, hi]``.
 
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-        msg = f'{name} must be an int, got {value!r}'
-        raise ConfigError(msg)
-    if value < lo or (hi is not None and value > hi):
-        rng = f'>= {lo}' if hi is None else f'in [{lo}, {hi}]'
-        msg = f'{name} must be {rng}, got {value}'
-        raise ConfigError(msg)
+    For code not yet declaring its limits with :func:`gait_common.validate.ranged`.
+    """
+    check_value(name, value, int, rng=Range(lo, hi))

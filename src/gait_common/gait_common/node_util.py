@@ -1,20 +1,21 @@
-"""rclpy glue of the gait nodes: config parameters, QoS profiles, the stage node skeleton, diagnostics, main()."""
+"""rclpy glue shared by the gait nodes: config parameters, QoS profiles, the stage node skeleton, diagnostics, main()."""
 
 from __future__ import annotations
 
 import dataclasses
+import math
 import sys
 import threading
 import time
+import typing
 from collections import deque
 from collections.abc import Callable, Sequence
-from typing import Any, Generic, Protocol, TypeVar
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.event_handler import SubscriptionEventCallbacks
-from rclpy.exceptions import ParameterException
+from rclpy.exceptions import InvalidParameterValueException, ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import (
@@ -25,11 +26,10 @@ from rclpy.qos import (
     qos_profile_sensor_data,
 )
 
-from gait_common.config import coerce, field_types
 from gait_common.errors import ConfigError
 from gait_common.streamcheck import StampCheckConfig
 from gait_common.sync import SyncConfig
-from gait_common.validate import check_keys
+from gait_common.validate import Range, check_keys, check_value, describe_limits, field_choices, field_range
 
 #: Derived per-frame and event streams: reliable and KEEP_ALL, so nothing between the nodes is lost
 #: silently. (With KEEP_LAST, a burst of released frames lost JointStates at the transport while the
@@ -51,27 +51,74 @@ QOS_INPUT_KEEP_ALL = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABL
                                 history=HistoryPolicy.KEEP_ALL, durability=DurabilityPolicy.VOLATILE)
 
 
+def _limits_descriptor(description: str, typ, rng: Range | None, choices: tuple[str, ...] | None) -> ParameterDescriptor:
+    """A descriptor with the range (integer or floating point, from the field's type) and choices of a parameter.
+
+    ROS ranges are closed: an open bound is the nearest representable value inside it (the next float, the next
+    int) and a missing one +-inf (floats) or the int64 limits; ``additional_constraints`` states the exact rule.
+    """
+    desc = ParameterDescriptor(description=description)
+    if typing.get_origin(typ) is tuple:  # a ROS array: rclpy does not enforce a range on it, describe shows it
+        args = typing.get_args(typ)
+        typ = args[0] if args else None
+    desc.additional_constraints = describe_limits(rng, choices, spell_open=True)
+    if rng is not None and typ is float:
+        lo = -math.inf if rng.lo is None else float(rng.lo)
+        hi = math.inf if rng.hi is None else float(rng.hi)
+        lo = math.nextafter(lo, math.inf) if rng.lo_open else lo
+        hi = math.nextafter(hi, -math.inf) if rng.hi_open else hi
+        desc.floating_point_range = [FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]
+    elif rng is not None and typ is int:
+        lo_i = -sys.maxsize - 1 if rng.lo is None else (math.floor(rng.lo) + 1 if rng.lo_open else math.ceil(rng.lo))
+        hi_i = sys.maxsize if rng.hi is None else (math.ceil(rng.hi) - 1 if rng.hi_open else math.floor(rng.hi))
+        desc.integer_range = [IntegerRange(from_value=lo_i, to_value=hi_i, step=0)]
+    return desc
+
+
+def _declare(node, name: str, default, descriptor: ParameterDescriptor, label: str, typ,
+             rng: Range | None, choices: tuple[str, ...] | None):
+    """``node.declare_parameter(...).value``; an override outside the descriptor's range is a ConfigError naming
+    ``label``, the value and the range (the node does not start, so the parameter is declared again without the
+    range only to read the offending value)."""
+    try:
+        return node.declare_parameter(name, default, descriptor).value
+    except InvalidParameterValueException as err:
+        value = node.declare_parameter(name, default, ParameterDescriptor(description=descriptor.description)).value
+        check_value(label, value, typ, rng=rng, choices=choices)
+        msg = f'{label}: {err}'
+        raise ConfigError(msg) from None
+
+
 class ConfigParameters:
     """Declares one ROS parameter per field of a frozen config dataclass and keeps the config valid.
 
-    Values are validated by the dataclass's ``__post_init__``: an invalid value is refused at start-up
-    (ConfigError, naming it) and on set (the set is rejected with the same message). A valid set calls
-    ``on_change(new_config)``.
+    Each descriptor carries the field's range or choices (gait_common.validate metadata), so
+    ``ros2 param describe`` shows them and rclpy refuses a value out of range. Values are validated by the
+    dataclass (``validate`` and its cross-field rules): an invalid value is refused at start-up (ConfigError,
+    naming it) and on set (the set is rejected with the same message). A valid set calls ``on_change(new_config)``.
     """
 
     def __init__(self, node, cls, *, prefix: str = '', on_change=None, skip: tuple[str, ...] = ()) -> None:
         self.node, self.cls, self.prefix, self.on_change = node, cls, prefix, on_change
         self.fields = [f for f in dataclasses.fields(cls) if f.init and f.name not in skip]
         doc = (cls.__doc__ or '').strip().splitlines()[0] if cls.__doc__ else cls.__name__
-        self.types = field_types(cls)
+        hints = typing.get_type_hints(cls)
         values = {}
         for f in self.fields:
-            default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
+            if f.default is not dataclasses.MISSING:
+                default = f.default
+            elif f.default_factory is not dataclasses.MISSING:
+                default = f.default_factory()
+            else:
+                msg = f'{cls.__name__}.{f.name} has no default, so it cannot be a ROS parameter'
+                raise TypeError(msg)
             if isinstance(default, tuple):
                 default = list(default)
-            desc = ParameterDescriptor(description=f'{f.name}: see {cls.__module__}.{cls.__name__} ({doc})')
-            p = node.declare_parameter(prefix + f.name, default, desc)
-            values[f.name] = coerce(p.value, self.types[f.name])
+            rng, choices = field_range(cls, f.name), field_choices(cls, f.name)
+            desc = _limits_descriptor(f'{f.name}: see {cls.__module__}.{cls.__name__} ({doc})', hints.get(f.name),
+                                      rng, choices)
+            values[f.name] = _declare(node, prefix + f.name, default, desc, f'{cls.__name__}.{f.name}',
+                                      hints.get(f.name), rng, choices)
         try:
             self.config = cls(**values)
         except TypeError as err:
@@ -84,7 +131,7 @@ class ConfigParameters:
         for p in params:
             f = names.get(p.name)
             if f is not None:
-                changes[f.name] = coerce(p.value, self.types[f.name])
+                changes[f.name] = p.value
         if not changes:
             return SetParametersResult(successful=True)
         try:
@@ -98,7 +145,7 @@ class ConfigParameters:
 
 
 def declare_specs(node, specs) -> dict:
-    """Declare node-level parameters (gait_common.params), checked at start-up.
+    """Declare node-level parameters (gait_common.params) with their ranges, checked at start-up.
 
     They are read once, at start-up: a set on a running node is refused (an out-of-range value with
     the reason why, any other value with "restart the node"), never accepted and then ignored.
@@ -106,9 +153,9 @@ def declare_specs(node, specs) -> dict:
     values = {}
     by_name = {}
     for spec in specs:
-        v = node.declare_parameter(spec.name, spec.default, ParameterDescriptor(description=spec.description)).value
-        spec.check(v)
-        values[spec.name] = v
+        desc = _limits_descriptor(spec.description, spec.value_type, spec.range, spec.choices)
+        v = _declare(node, spec.name, spec.default, desc, spec.name, spec.value_type, spec.range, spec.choices)
+        values[spec.name] = spec.check(v)
         by_name[spec.name] = spec
 
     def on_set(params):
@@ -304,8 +351,8 @@ class SerialWorker:
 
     def diagnostics(self) -> dict:
         """The worker's counters for /diagnostics."""
-        d: dict[str, int | str] = {'shed': self.shed, 'backlog': self.backlog, 'queued': self.queued,
-                                   'max_queued': self.max_queued, 'refused_at_cap': self.refused}
+        d = {'shed': self.shed, 'backlog': self.backlog, 'queued': self.queued, 'max_queued': self.max_queued,
+             'refused_at_cap': self.refused}
         for kind, n in sorted(self.dropped.items()):
             d[f'dropped.{kind}'] = n
         if self.lost:
@@ -434,32 +481,7 @@ class _Input:
     on_refused: Callable | None
 
 
-class _ResetCount(Protocol):
-    @property
-    def resets(self) -> int: ...
-
-
-class StageProcessor(Protocol):
-    """What :class:`StageNode` uses of a processor (besides the handlers its subclass subscribes)."""
-
-    @property
-    def counters(self) -> _ResetCount: ...
-
-    @property
-    def last_reset_reason(self) -> str: ...
-
-    @property
-    def pending(self) -> int: ...
-
-    def flush(self) -> Any: ...
-
-    def flush_masks(self) -> Any: ...
-
-
-P = TypeVar('P', bound=StageProcessor)
-
-
-class StageNode(Node, Generic[P]):
+class StageNode(Node):
     """The skeleton of the pipeline stage nodes (tracker, keyframes, fitter) around their processor.
 
     Subscription callbacks only queue the message for one worker thread (:class:`SerialWorker`), which calls
@@ -474,13 +496,8 @@ class StageNode(Node, Generic[P]):
     :meth:`apply_config` and :meth:`stage_diagnostics`, and may override :meth:`stub`.
 
     The processor provides ``counters.resets``, ``last_reset_reason``, ``pending`` (frames waiting for their
-    mask), ``flush_masks()`` and ``flush()`` (:class:`StageProcessor`), and optionally ``camera_error``.
+    mask), ``flush_masks()`` and ``flush()``, and optionally ``camera_error``.
     """
-
-    processor: P
-    #: Created by :meth:`start`.
-    worker: SerialWorker
-    diag: Diagnostics
 
     #: Logged once a parameter change has been applied.
     RECONFIGURED = 'parameters changed; processing restarted'
@@ -496,6 +513,8 @@ class StageNode(Node, Generic[P]):
         self.mask_timeout_s = float(p['mask_timeout_s'])
         #: None: the stage holds nothing beyond the mask wait, so an idle input needs no flush.
         self.idle_flush_s = p.get('idle_flush_s')
+        self.processor = None
+        self.worker: SerialWorker | None = None
         self._inputs: dict[str, _Input] = {}
         self._last_input = time.monotonic()
         self._idle_flushed = False
@@ -515,9 +534,9 @@ class StageNode(Node, Generic[P]):
             msg = f'input kind {kind!r} is taken'
             raise ValueError(msg)
         self._inputs[kind] = _Input(handler, frames, activity, on_refused)
-        hint = 'Try input_qos:=sensor_data.' if qos is None else 'The gait streams are reliable.'
-        profile = self.input_qos if qos is None else qos
-        self.create_subscription(msg_type, topic, lambda m: self._submit(kind, m), profile,
+        camera = qos is None
+        hint = 'Try input_qos:=sensor_data.' if camera else 'The gait streams are reliable.'
+        self.create_subscription(msg_type, topic, lambda m: self._submit(kind, m), self.input_qos if camera else qos,
                                  event_callbacks=qos_warning_callbacks(self, topic, hint=hint))
 
     def start(self) -> None:
@@ -535,7 +554,8 @@ class StageNode(Node, Generic[P]):
 
     def request_reconfigure(self, config) -> None:
         """A ConfigParameters ``on_change``: apply ``config`` on the worker, in turn with the messages."""
-        self.worker.submit('config', config)
+        if self.worker is not None:
+            self.worker.submit('config', config)
 
     def stub(self, _kind: str, msg):
         """What a frame refused at the worker's queue cap keeps (it is handled as shed): by default all of it."""
@@ -606,9 +626,8 @@ class StageNode(Node, Generic[P]):
         return d
 
     def destroy_node(self) -> None:
-        worker = getattr(self, 'worker', None)  # None: start() was not reached
-        if worker is not None:
-            worker.stop()
+        if self.worker is not None:
+            self.worker.stop()
         super().destroy_node()
 
 

@@ -35,8 +35,8 @@ import numpy as np
 
 from gait_common.errors import ConfigError
 
-__all__ = ['Range', 'check_keys', 'check_value', 'choice', 'describe_limits', 'field_choices', 'field_range', 'ranged',
-           'validate']
+__all__ = ['Range', 'check_keys', 'check_value', 'choice', 'describe_limits', 'field_choices', 'field_range', 'limits',
+           'ranged', 'validate']
 
 #: Metadata keys under which :func:`ranged` and :func:`choice` store their limits.
 RANGE_KEY = 'gait_range'
@@ -86,16 +86,20 @@ def ranged(default: Any, lo: float | None = None, hi: float | None = None, *,
            lo_open: bool = False, hi_open: bool = False) -> Any:
     """A dataclass field with ``default`` whose value (each element, for a tuple) must lie in the given range.
 
-    ``default`` may be ``dataclasses.MISSING`` for a field the caller must give.
+    A field without a default takes the range as metadata: ``width: int = field(metadata=limits(1))``.
     """
     rng = Range(lo, hi, lo_open, hi_open)
-    if default is dataclasses.MISSING:
-        return dataclasses.field(metadata={RANGE_KEY: rng})
     for v in default if isinstance(default, tuple) else (default,):
         if not rng.contains(v):
             msg = f'default {default!r} is outside its range {rng.describe()}'
             raise ValueError(msg)
     return dataclasses.field(default=default, metadata={RANGE_KEY: rng})
+
+
+def limits(lo: float | None = None, hi: float | None = None, *, lo_open: bool = False,
+           hi_open: bool = False) -> dict[str, Range]:
+    """Field metadata holding a range, for a field without a default (``field(metadata=limits(0, lo_open=True))``)."""
+    return {RANGE_KEY: Range(lo, hi, lo_open, hi_open)}
 
 
 def choice(default: str, options: Iterable[str]) -> Any:
@@ -304,11 +308,21 @@ def check_value(name: str, value: Any, typ: Any, *, rng: Range | None = None,
     return stored
 
 
-def describe_limits(rng: Range | None, choices: tuple[str, ...] | None) -> str:
-    """The allowed values in words: ``'(0, 1]'``, ``"one of 'merge', 'single'"``, or ``''`` without limits."""
+def describe_limits(rng: Range | None, choices: tuple[str, ...] | None, *, spell_open: bool = False) -> str:
+    """The allowed values in words: ``'(0, 1]'``, ``"one of 'merge', 'single'"``, or ``''`` without limits.
+
+    ``spell_open`` adds the open bounds in words, ``'(0, 1] (0 excluded)'``, for readers who do not know the
+    interval notation or see a closed range elsewhere (ROS descriptors).
+    """
     if choices is not None:
         return 'one of ' + ', '.join(repr(c) for c in choices)
-    return '' if rng is None else rng.describe()
+    if rng is None:
+        return ''
+    text = rng.describe()
+    excluded = [_fmt(b) for b, o in ((rng.lo, rng.lo_open), (rng.hi, rng.hi_open)) if o and b is not None]
+    if spell_open and excluded:
+        text += f' ({" and ".join(excluded)} excluded)'
+    return text
 
 
 def check_keys(cls_or_names: Any, keys: Iterable[str], *, where: str) -> None:

@@ -36,11 +36,11 @@ with the forearms (no wrist DOF); the feet are kept level with the floor (an imp
 from __future__ import annotations
 
 import math
-from dataclasses import MISSING, dataclass, field, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from gait_common.validate import choice, ranged, validate
+from gait_common.validate import choice, limits, ranged, validate
 
 #: The 16 body parts; the label id of a part in :meth:`SilhouetteRenderer.render_labels` is index + 1.
 PART_NAMES = (
@@ -81,9 +81,9 @@ class Superquadric:
         Linear tapering of the x and z extents along y, in [-1, 1].
     """
 
-    a1: float = ranged(MISSING, 0.0, lo_open=True)
-    a2: float = ranged(MISSING, 0.0, lo_open=True)
-    a3: float = ranged(MISSING, 0.0, lo_open=True)
+    a1: float = field(metadata=limits(0.0, lo_open=True))
+    a2: float = field(metadata=limits(0.0, lo_open=True))
+    a3: float = field(metadata=limits(0.0, lo_open=True))
     e1: float = ranged(1.0, 0.0, 2.0, lo_open=True)
     e2: float = ranged(1.0, 0.0, 2.0, lo_open=True)
     t1: float = ranged(0.0, -1.0, 1.0)
@@ -242,20 +242,20 @@ class BodyShape:
         The 16 parts in :data:`PART_NAMES` order.
     """
 
-    height_m: float = ranged(MISSING, 0.0, lo_open=True)
-    thigh_m: float = ranged(MISSING, 0.0, lo_open=True)
-    shank_m: float = ranged(MISSING, 0.0, lo_open=True)
-    ankle_height_m: float = ranged(MISSING, 0.0, lo_open=True)
-    foot_length_m: float = ranged(MISSING, 0.0, lo_open=True)
-    heel_m: float = ranged(MISSING, 0.0, lo_open=True)
-    upper_arm_m: float = ranged(MISSING, 0.0, lo_open=True)
-    forearm_m: float = ranged(MISSING, 0.0, lo_open=True)
-    hand_m: float = ranged(MISSING, 0.0, lo_open=True)
-    hip_width_m: float = ranged(MISSING, 0.0, lo_open=True)
-    shoulder_width_m: float = ranged(MISSING, 0.0, lo_open=True)
-    torso_length_m: float = ranged(MISSING, 0.0, lo_open=True)
-    neck_m: float = ranged(MISSING, 0.0, lo_open=True)
-    head_m: float = ranged(MISSING, 0.0, lo_open=True)
+    height_m: float = field(metadata=limits(0.0, lo_open=True))
+    thigh_m: float = field(metadata=limits(0.0, lo_open=True))
+    shank_m: float = field(metadata=limits(0.0, lo_open=True))
+    ankle_height_m: float = field(metadata=limits(0.0, lo_open=True))
+    foot_length_m: float = field(metadata=limits(0.0, lo_open=True))
+    heel_m: float = field(metadata=limits(0.0, lo_open=True))
+    upper_arm_m: float = field(metadata=limits(0.0, lo_open=True))
+    forearm_m: float = field(metadata=limits(0.0, lo_open=True))
+    hand_m: float = field(metadata=limits(0.0, lo_open=True))
+    hip_width_m: float = field(metadata=limits(0.0, lo_open=True))
+    shoulder_width_m: float = field(metadata=limits(0.0, lo_open=True))
+    torso_length_m: float = field(metadata=limits(0.0, lo_open=True))
+    neck_m: float = field(metadata=limits(0.0, lo_open=True))
+    head_m: float = field(metadata=limits(0.0, lo_open=True))
     parts: tuple[Part, ...] = field(repr=False)
 
     def __post_init__(self) -> None:
