@@ -5,9 +5,14 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 from gait_bringup.bagio import BagError, ReadReport, read_raw, ros_message_class
 from gait_common.errors import ConfigError
+
+if TYPE_CHECKING:
+    from rclpy.publisher import Publisher
 
 
 def _qos(kind: str):
@@ -29,7 +34,7 @@ class Player:
     def __init__(self, node, *, qos: str = 'reliable', publish_clock: bool = False) -> None:
         self.node = node
         self.qos = _qos(qos)
-        self.publishers: dict[str, object] = {}
+        self.publishers: dict[str, Publisher] = {}
         self.types: dict[str, str] = {}
         #: (topic, msgtype) -> messages skipped because the topic already carries another type.
         self.type_conflicts: dict[tuple[str, str], int] = {}
@@ -43,7 +48,7 @@ class Player:
         self.published: dict[str, int] = {}
         self.report = ReadReport()
         #: Called as ``on_publish(topic, raw)`` right after each message is published.
-        self.on_publish = None
+        self.on_publish: Callable[[str, bytes], None] | None = None
 
     def publisher(self, topic: str, msgtype: str):
         """The topic's publisher, or None when the topic already carries another type (never mixed)."""
@@ -82,7 +87,7 @@ class Player:
                 continue
             if pub is None:
                 continue
-            if start_wall is None:
+            if start_wall is None or start_bag is None:  # both are set together
                 start_wall, start_bag = time.monotonic(), t_ns
             if rate > 0:
                 due = start_wall + (t_ns - start_bag) * 1e-9 / rate

@@ -4,8 +4,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 from gait_common import names
+
+if TYPE_CHECKING:
+    from gait_bringup.pipeline import StageTimes
 
 
 @dataclass
@@ -24,6 +28,8 @@ class RunSummary:
     cadence: float = math.nan
     #: Ctrl-C stopped the reading: the outputs cover the frames read until then.
     interrupted: bool = False
+    #: CPU time of each stage (s) when they ran in this process (`process`); None when they ran elsewhere.
+    stage_cpu_s: StageTimes | None = None
 
     def add(self, topic: str, msg) -> None:
         topic = topic.lstrip('/')

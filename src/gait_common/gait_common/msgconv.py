@@ -48,7 +48,7 @@ def fill_image_msg(msg, image: np.ndarray, *, encoding: str | None = None) -> No
     msg.is_bigendian = 0
     msg.step = int(a.shape[1]) * channels
     buf = array.array('B')
-    buf.frombytes(a.tobytes() if not a.flags.c_contiguous else memoryview(a).cast('B'))
+    buf.frombytes(a.tobytes() if not a.flags.c_contiguous else a.data.cast('B'))
     msg.data = buf
 
 

@@ -23,6 +23,7 @@ What runs, in order (``--quick``: fewer and shorter inputs, for development):
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import math
 import os
@@ -34,8 +35,10 @@ import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from gait_common import names
 from gait_eval import sysinfo
@@ -191,6 +194,9 @@ def derive_bag(src, dst, *, max_frames: int | None = None, size: tuple[int, int]
         stamps.append(cdr_stamp_ns(raw))
         if first is None:
             first = deserialize_message(raw, ros_message_class(msgtype))
+    if first is None:
+        msg = f'{src} has no {names.TOPIC_IMAGE} messages'
+        raise ValueError(msg)
     stamps.sort()
     if max_frames:
         stamps = stamps[:max_frames]
@@ -264,11 +270,12 @@ def write_walk_bag(path, n_frames: int, *, band_m: float = 2.5) -> list[int]:
     from gait_sim.synthesis import fold_walk, synthesize_walk
 
     spec = BagSpec()
-    kw = dict(fps=spec.fps, height_m=spec.height_m, cadence_steps_per_min=spec.cadence_steps_per_min,
-              kappa=spec.kappa, knee_scale=spec.knee_scale, shoulder_scale=spec.shoulder_scale,
-              elbow_scale=spec.elbow_scale, direction=spec.direction, depth_y_m=spec.depth_y_m)
-    start_x = synthesize_walk(n_frames=spec.n_frames, **kw).poses[0, 0]
-    folded, turns = fold_walk(synthesize_walk(n_frames=n_frames, start_x_m=start_x, **kw), band_m)
+    walk = functools.partial(synthesize_walk, fps=spec.fps, height_m=spec.height_m,
+                             cadence_steps_per_min=spec.cadence_steps_per_min, kappa=spec.kappa,
+                             knee_scale=spec.knee_scale, shoulder_scale=spec.shoulder_scale,
+                             elbow_scale=spec.elbow_scale, direction=spec.direction, depth_y_m=spec.depth_y_m)
+    start_x = walk(n_frames=spec.n_frames).poses[0, 0]
+    folded, turns = fold_walk(walk(n_frames=n_frames, start_x_m=start_x), band_m)
     cam = CameraModel.default(spec.width, spec.height, height_m=spec.camera_height_m)
     write_walk(path, folded, cam, fps=spec.fps, seed=spec.seed, overwrite=True)
     return turns
@@ -449,6 +456,9 @@ def _worker(spec_path: str) -> int:
     summary, report = process_bag(spec['in'], spec['out'], params=params, overwrite=True)
     cpu = time.process_time() - c0
     t = summary.stage_cpu_s
+    if t is None:
+        msg = 'process_bag returned a summary without per-stage CPU times'
+        raise RuntimeError(msg)
     res = {'frames_in': summary.frames_in, 'joint_states': summary.joint_states, 'key_frames': summary.key_frames,
            'footprints': summary.footprints, 'statuses': summary.statuses, 'outcomes': summary.outcomes,
            'mean_rqi': summary.rqi_sum / summary.rqi_n if summary.rqi_n else None,
@@ -464,7 +474,8 @@ def _worker(spec_path: str) -> int:
 def run_offline(work: Path, name: str, inp: Input, mode: str, log: Log) -> dict:
     runs = work / 'runs'
     runs.mkdir(parents=True, exist_ok=True)
-    spec = {'in': str(inp.bag), 'out': str(runs / f'{name}.out'), 'result': str(runs / f'{name}.json'),
+    result = runs / f'{name}.json'
+    spec = {'in': str(inp.bag), 'out': str(runs / f'{name}.out'), 'result': str(result),
             'params': {'gait_fitter': {'mode': mode}}}
     spec_path = runs / f'{name}.spec.json'
     spec_path.write_text(json.dumps(spec))
@@ -474,7 +485,7 @@ def run_offline(work: Path, name: str, inp: Input, mode: str, log: Log) -> dict:
     if proc.returncode != 0:
         log(f'offline {name}: FAILED (exit {proc.returncode}): {proc.stderr.strip()[-800:]}')
         return {'name': name, 'input': inp.name, 'mode': mode, 'error': proc.stderr.strip()[-800:]}
-    res = json.loads(Path(spec['result']).read_text())
+    res = json.loads(result.read_text())
     res.update(name=name, input=inp.name, mode=mode, out=spec['out'], process_wall_s=time.monotonic() - t0)
     n = max(1, res['frames_in'])
     res['fps'] = res['frames_in'] / res['wall_s'] if res['wall_s'] > 0 else None
@@ -516,7 +527,7 @@ def rmse_deg(est: np.ndarray, gt: np.ndarray, *, swap: np.ndarray | list | None 
     return np.degrees(np.sqrt(sq / len(e))), bool(first_swapped)
 
 
-def direction_segments(yaws: np.ndarray) -> np.ndarray:
+def direction_segments(yaws: ArrayLike) -> np.ndarray:
     """Segment ids of a ground-truth walk: a new segment at every change of heading (a turn)."""
     y = np.asarray(yaws, float)
     turn = np.r_[False, np.abs(np.diff(np.cos(y))) > 1.0]
@@ -571,7 +582,7 @@ def mp_series(seq: dict) -> dict:
     n = len(lms)
     facing = [lm[MP['nose']][0] - 0.5 * (lm[MP['l_ear']][0] + lm[MP['r_ear']][0]) for lm in lms if lm]
     direction = 1.0 if (np.median(facing) if facing else 1.0) >= 0 else -1.0
-    out = {k: np.full(n, np.nan) for k in ('l_p_hip', 'r_p_hip', 'l_knee', 'r_knee', 'ankle_sep')}
+    series = {k: np.full(n, np.nan) for k in ('l_p_hip', 'r_p_hip', 'l_knee', 'r_knee', 'ankle_sep')}
     for i, lm in enumerate(lms):
         if not lm:
             continue
@@ -580,11 +591,10 @@ def mp_series(seq: dict) -> dict:
             th, sh = P[f'{side}_knee'] - P[f'{side}_hip'], P[f'{side}_ankle'] - P[f'{side}_knee']
             a_th = math.atan2(direction * th[0], th[1])
             a_sh = math.atan2(direction * sh[0], sh[1])
-            out[f'{side}_p_hip'][i] = a_th
-            out[f'{side}_knee'][i] = a_th - a_sh
-        out['ankle_sep'][i] = abs(P['l_ankle'][0] - P['r_ankle'][0])
-    out['direction'] = direction
-    return out
+            series[f'{side}_p_hip'][i] = a_th
+            series[f'{side}_knee'][i] = a_th - a_sh
+        series['ankle_sep'][i] = abs(P['l_ankle'][0] - P['r_ankle'][0])
+    return {**series, 'direction': direction}
 
 
 def spread_key_frames(sep: np.ndarray, *, half_window: int = 3, prominence: float = 0.25) -> list[int]:
@@ -621,11 +631,11 @@ def analyse_run(run: dict, inp: Input, gt_cache: dict) -> dict:
     out = read_topics(run['out'], [names.TOPIC_STATUS, names.TOPIC_JOINT_STATES, names.TOPIC_KEY_FRAMES,
                                    names.TOPIC_TRACKS, names.TOPIC_CYCLE])
     st = out[names.TOPIC_STATUS]
-    a = {'frames': [int(s.frame_index) for s in st],
-         'rqi': [float(s.rqi) if s.outcome == 0 else None for s in st],
-         'phase': [float(s.phase) if s.outcome == 0 else None for s in st],
-         'timing': [s.timing for s in st],
-         'stamp_to_index': {stamp_ns(s): int(s.frame_index) for s in st}}
+    a: dict[str, Any] = {'frames': [int(s.frame_index) for s in st],
+                         'rqi': [float(s.rqi) if s.outcome == 0 else None for s in st],
+                         'phase': [float(s.phase) if s.outcome == 0 else None for s in st],
+                         'timing': [s.timing for s in st],
+                         'stamp_to_index': {stamp_ns(s): int(s.frame_index) for s in st}}
     a['key_frames'] = [int(k.frame_index) for k in out[names.TOPIC_KEY_FRAMES]]
     a['key_frame_lags'] = [int(k.confirmed_frame_index) - int(k.frame_index) for k in out[names.TOPIC_KEY_FRAMES]]
     cyc = out[names.TOPIC_CYCLE]
@@ -759,7 +769,7 @@ def analyse_mediapipe(mp: dict, inputs: dict[str, Input], analyses: dict[str, di
         n = seq['n_frames']
         r = {'fps': seq['fps'], 'cpu_ms_per_frame': seq['cpu_ms_per_frame'], 'init_s': seq['init_s'],
              'detected': seq['detected'], 'n_frames': n, 'direction': ser['direction'],
-             'frame_ms_p50': pct(seq['frame_s'], 50) * 1e3 if seq['frame_s'] else None,
+             'frame_ms_p50': p50 * 1e3 if (p50 := pct(seq['frame_s'], 50)) is not None else None,
              'series': {k: ser[k].tolist() for k in ('l_p_hip', 'r_p_hip', 'l_knee', 'r_knee', 'ankle_sep')}}
         mp4 = np.stack([ser[k] for k in HIP_KNEE], axis=1)
         swap4 = [1, 0, 3, 2]

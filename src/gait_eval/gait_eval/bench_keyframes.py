@@ -161,6 +161,9 @@ def evaluate(name: str, source: Path, labels: Labels, *, masks=None, background=
     res.rqi_mean = float(np.mean(rqis)) if rqis else math.nan
     n = max(summary.frames_in, 1)
     t = summary.stage_cpu_s
+    if t is None:
+        msg = 'process_bag returned a summary without per-stage CPU times'
+        raise RuntimeError(msg)
     res.cpu_ms = {'tracker': 1000 * t.tracker / n, 'keyframes': 1000 * t.keyframes / n,
                   'fitter': 1000 * t.fitter / n}
     if imp.segment_ms_per_frame is not None:

@@ -24,6 +24,7 @@ import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TextIO, TypedDict
 
 from gait_common import names
 
@@ -144,13 +145,19 @@ class LiveRun:
         return d
 
 
+class _PlayState(TypedDict):
+    done: bool
+    first: float | None  # monotonic time of the first and last image published
+    last: float | None
+
+
 class _Procs:
     """The three processes of a run; stopped with SIGINT (clean rclpy shutdown), then SIGKILL."""
 
     def __init__(self, env: dict[str, str], log_dir: Path) -> None:
         self.env, self.log_dir = env, log_dir
         self.procs: dict[str, subprocess.Popen] = {}
-        self.logs: dict[str, object] = {}
+        self.logs: dict[str, TextIO] = {}
         log_dir.mkdir(parents=True, exist_ok=True)
 
     def start(self, name: str, cmd: list[str]) -> None:
@@ -230,7 +237,7 @@ def run(bag, *, kind: str = 'chain', rate: float = 1.0, bag_fps: float = 30.0, n
     kfs: list[tuple] = []
     last_change = [time.monotonic()]
     bench_cpu0 = time.process_time()
-    state = {'done': False, 'first': None, 'last': None}
+    state: _PlayState = {'done': False, 'first': None, 'last': None}
     try:
         node = rclpy.create_node('gait_bench_receiver', context=context)
         play_node = rclpy.create_node('gait_bench_player', context=context)
@@ -336,8 +343,8 @@ def run(bag, *, kind: str = 'chain', rate: float = 1.0, bag_fps: float = 30.0, n
             executor.spin_once(timeout_sec=0.02)
         thread.join(timeout=5)
         cpu_done = procs.cpu()
-        result.cpu_s = {n: cpu_done[n] - cpu_ready[n] for n in cpu_done
-                        if cpu_done[n] is not None and cpu_ready.get(n) is not None}
+        result.cpu_s = {n: done - ready for n, done in cpu_done.items()
+                        if done is not None and (ready := cpu_ready.get(n)) is not None}
         result.peak_rss_mb = {n: v for n, p in procs.procs.items() if (v := proc_peak_rss_mb(p.pid)) is not None}
         result.bench_cpu_s = time.process_time() - bench_cpu0
         result.frames = player.published.get(image_topic, 0)

@@ -80,7 +80,8 @@ def run_sequence(name: str, path: Path) -> dict:
     pose = mp.solutions.pose.Pose(static_image_mode=False, model_complexity=1, enable_segmentation=False,
                                   min_detection_confidence=0.5, min_tracking_confidence=0.5)
     init_s = time.perf_counter() - t0
-    landmarks, frame_s = [], []
+    landmarks: list[list[list[float]] | None] = []
+    frame_s: list[float] = []
     w0, c0 = time.perf_counter(), time.process_time()
     for img in frames:
         t = time.perf_counter()
@@ -109,17 +110,19 @@ def main(argv=None) -> int:
     import mediapipe as mp
     import numpy as np
 
-    out = {'versions': {'mediapipe': mp.__version__, 'numpy': np.__version__, 'cv2': cv2.__version__,
-                        'python': platform.python_version()},
-           'settings': {'model_complexity': 1, 'static_image_mode': False, 'min_detection_confidence': 0.5,
-                        'min_tracking_confidence': 0.5},
-           'sequences': []}
+    sequences: list[dict] = []
+    out: dict[str, object] = {
+        'versions': {'mediapipe': mp.__version__, 'numpy': np.__version__, 'cv2': cv2.__version__,
+                     'python': platform.python_version()},
+        'settings': {'model_complexity': 1, 'static_image_mode': False, 'min_detection_confidence': 0.5,
+                     'min_tracking_confidence': 0.5},
+        'sequences': sequences}
     for item in args.inputs:
         name, sep, path = item.partition('=')
         if not sep:
             name, path = Path(item).stem, item
         seq = run_sequence(name, Path(path))
-        out['sequences'].append(seq)
+        sequences.append(seq)
         fps = seq.get('fps')
         print(f'bench_mediapipe: {name}: {seq["n_frames"]} frames, '
               f'{fps:.1f} fps, detected {seq.get("detected", 0)}' if fps else f'bench_mediapipe: {name}: no frames',

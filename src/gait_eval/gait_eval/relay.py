@@ -89,10 +89,7 @@ def make_node(role: str, mode: str = 'chain'):
     trigger, trigger_type, outputs = _wiring(role, mode)
     node = Node(f'gait_relay_{role}')
     pubs = [(node.create_publisher(t, topic, QOS_STREAM), _template(t)) for topic, t in outputs]
-    count = {'n': 0}
-
     def on_trigger(raw: bytes) -> None:
-        count['n'] += 1
         for pub, template in pubs:
             pub.publish(raw if template is None else patch_stamp(template, raw))
 
@@ -100,7 +97,6 @@ def make_node(role: str, mode: str = 'chain'):
     in_qos = QOS_INPUT_KEEP_ALL if trigger == names.TOPIC_IMAGE else QOS_STREAM
     node.create_subscription(trigger_type, trigger, on_trigger, in_qos, raw=True)
     node.create_subscription(Image, names.TOPIC_MASK, lambda raw: None, QOS_INPUT_KEEP_ALL, raw=True)
-    node.relay_count = count
     return node
 
 

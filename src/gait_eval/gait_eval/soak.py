@@ -32,10 +32,14 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from gait_common import names
 from gait_eval.paths import workspace_root
 from gait_sim.make_bag import START_S, BagSpec
+
+if TYPE_CHECKING:
+    from sensor_msgs.msg import CameraInfo, Image, JointState
 
 #: Topics of the input and of the ground truth that the generated walk carries.
 INPUT_TOPICS = (names.TOPIC_CAMERA_INFO, names.TOPIC_IMAGE, names.TOPIC_MASK)
@@ -46,10 +50,10 @@ INPUT_TOPICS = (names.TOPIC_CAMERA_INFO, names.TOPIC_IMAGE, names.TOPIC_MASK)
 class WalkFrame:
     """One frame of the generated walk: rclpy messages (re-stamped in place before each publication)."""
 
-    info: object
-    image: object
-    mask: object
-    truth: object | None = None  # ground_truth/joint_states
+    info: CameraInfo
+    image: Image
+    mask: Image
+    truth: JointState | None = None  # ground_truth/joint_states
 
 
 @dataclass

@@ -217,7 +217,7 @@ class DeepMimicSkeleton:
                 boxes[side] = (np.array([float(b['AttachX']), float(b['AttachY']), float(b['AttachZ'])]),
                                np.array([float(b['Param0']), float(b['Param1']), float(b['Param2'])]))
             else:
-                boxes[side] = tuple(np.array(v) for v in _DEFAULT_FOOT_BOX)
+                boxes[side] = (np.array(_DEFAULT_FOOT_BOX[0]), np.array(_DEFAULT_FOOT_BOX[1]))
         nb = bodies.get('neck')
         if nb is not None:
             head_c = np.array([float(nb['AttachX']), float(nb['AttachY']), float(nb['AttachZ'])])
@@ -702,9 +702,9 @@ def estimate_key_frames(walk: MocapWalk, method: str = 'feet', *, contact_m: flo
         raise ValueError(msg)
     keys.sort()
     kept: list[tuple[float, str]] = []
-    for t, s in keys:  # strictly alternating sides: keep the first of a repeated side
+    for tk, s in keys:  # strictly alternating sides: keep the first of a repeated side
         if not kept or kept[-1][1] != s:
-            kept.append((t, s))
+            kept.append((tk, s))
     if len(kept) < 2:
         msg = f'found {len(kept)} key instant(s) with method {method!r}; need at least 2'
         raise ValueError(msg)
