@@ -1,4 +1,4 @@
-"""rclpy glue shared by the gait nodes: config parameters, QoS profiles, the stage node skeleton, diagnostics, main()."""
+"""rclpy glue of the gait nodes: config parameters, QoS profiles, the stage node skeleton, diagnostics, main()."""
 
 from __future__ import annotations
 
@@ -10,6 +10,7 @@ import time
 import typing
 from collections import deque
 from collections.abc import Callable, Sequence
+from typing import Any, Generic, Protocol, TypeVar
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -351,8 +352,8 @@ class SerialWorker:
 
     def diagnostics(self) -> dict:
         """The worker's counters for /diagnostics."""
-        d = {'shed': self.shed, 'backlog': self.backlog, 'queued': self.queued, 'max_queued': self.max_queued,
-             'refused_at_cap': self.refused}
+        d: dict[str, int | str] = {'shed': self.shed, 'backlog': self.backlog, 'queued': self.queued,
+                                   'max_queued': self.max_queued, 'refused_at_cap': self.refused}
         for kind, n in sorted(self.dropped.items()):
             d[f'dropped.{kind}'] = n
         if self.lost:
@@ -481,7 +482,32 @@ class _Input:
     on_refused: Callable | None
 
 
-class StageNode(Node):
+class _ResetCount(Protocol):
+    @property
+    def resets(self) -> int: ...
+
+
+class StageProcessor(Protocol):
+    """What :class:`StageNode` uses of a processor (besides the handlers its subclass subscribes)."""
+
+    @property
+    def counters(self) -> _ResetCount: ...
+
+    @property
+    def last_reset_reason(self) -> str: ...
+
+    @property
+    def pending(self) -> int: ...
+
+    def flush(self) -> Any: ...
+
+    def flush_masks(self) -> Any: ...
+
+
+P = TypeVar('P', bound=StageProcessor)
+
+
+class StageNode(Node, Generic[P]):
     """The skeleton of the pipeline stage nodes (tracker, keyframes, fitter) around their processor.
 
     Subscription callbacks only queue the message for one worker thread (:class:`SerialWorker`), which calls
@@ -496,8 +522,13 @@ class StageNode(Node):
     :meth:`apply_config` and :meth:`stage_diagnostics`, and may override :meth:`stub`.
 
     The processor provides ``counters.resets``, ``last_reset_reason``, ``pending`` (frames waiting for their
-    mask), ``flush_masks()`` and ``flush()``, and optionally ``camera_error``.
+    mask), ``flush_masks()`` and ``flush()`` (:class:`StageProcessor`), and optionally ``camera_error``.
     """
+
+    processor: P
+    #: Created by :meth:`start`.
+    worker: SerialWorker
+    diag: Diagnostics
 
     #: Logged once a parameter change has been applied.
     RECONFIGURED = 'parameters changed; processing restarted'
@@ -513,8 +544,6 @@ class StageNode(Node):
         self.mask_timeout_s = float(p['mask_timeout_s'])
         #: None: the stage holds nothing beyond the mask wait, so an idle input needs no flush.
         self.idle_flush_s = p.get('idle_flush_s')
-        self.processor = None
-        self.worker: SerialWorker | None = None
         self._inputs: dict[str, _Input] = {}
         self._last_input = time.monotonic()
         self._idle_flushed = False
@@ -534,9 +563,9 @@ class StageNode(Node):
             msg = f'input kind {kind!r} is taken'
             raise ValueError(msg)
         self._inputs[kind] = _Input(handler, frames, activity, on_refused)
-        camera = qos is None
-        hint = 'Try input_qos:=sensor_data.' if camera else 'The gait streams are reliable.'
-        self.create_subscription(msg_type, topic, lambda m: self._submit(kind, m), self.input_qos if camera else qos,
+        hint = 'Try input_qos:=sensor_data.' if qos is None else 'The gait streams are reliable.'
+        profile = self.input_qos if qos is None else qos
+        self.create_subscription(msg_type, topic, lambda m: self._submit(kind, m), profile,
                                  event_callbacks=qos_warning_callbacks(self, topic, hint=hint))
 
     def start(self) -> None:
@@ -554,8 +583,7 @@ class StageNode(Node):
 
     def request_reconfigure(self, config) -> None:
         """A ConfigParameters ``on_change``: apply ``config`` on the worker, in turn with the messages."""
-        if self.worker is not None:
-            self.worker.submit('config', config)
+        self.worker.submit('config', config)
 
     def stub(self, _kind: str, msg):
         """What a frame refused at the worker's queue cap keeps (it is handled as shed): by default all of it."""
@@ -626,8 +654,9 @@ class StageNode(Node):
         return d
 
     def destroy_node(self) -> None:
-        if self.worker is not None:
-            self.worker.stop()
+        worker = getattr(self, 'worker', None)  # None: start() was not reached
+        if worker is not None:
+            worker.stop()
         super().destroy_node()
 
 
