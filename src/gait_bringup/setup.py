@@ -16,6 +16,7 @@ setup(
         (os.path.join('share', package_name, 'config'), glob('config/*.yaml')),
         (os.path.join('share', package_name, 'urdf'), glob('urdf/*')),
     ],
+    package_data={package_name: ['py.typed']},
         install_requires=['setuptools'],
     zip_safe=False,
     maintainer='gait developers',
