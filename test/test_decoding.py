@@ -6,8 +6,8 @@
 
 Both must give back, field by field, the values that were written: the rclpy messages handed to the bag
 writer (``process``, ``import``, ``make_bag``), or what rclpy deserialises from a DDS recording of the live chain.
-Beyond decoding, each message must be exactly its CDR encoding: as long as rosbags re-encodes it, plus at most
-the 3 alignment bytes a DDS payload may carry (none for what the project serialises itself).
+Beyond decoding, each message must be exactly its CDR encoding: what the project serialises itself byte for byte
+as rosbags re-encodes it; a DDS payload as long, plus at most the 3 alignment bytes it may carry.
 """
 
 from __future__ import annotations
@@ -30,8 +30,8 @@ CASIA_WALK, CASIA_BACKGROUND = CASIA / '001-nm-01-090.avi', CASIA / '001-bkgrd-0
 # ---------------------------------------------------------------- decoders
 
 
-def decode_with_rosbags(bag: Path) -> dict[str, list[tuple[object, int, int]]]:
-    """topic -> [(decoded message, stored length, length rosbags re-encodes it to)], strict AnyReader."""
+def decode_with_rosbags(bag: Path) -> dict[str, list[tuple[object, bytes, bytes]]]:
+    """topic -> [(decoded message, stored bytes, rosbags' encoding of it)], strict AnyReader."""
     from rosbags.highlevel import AnyReader, AnyReaderError
     from rosbags.serde import SerdeError
     from rosbags.typesys import Stores, get_typestore
@@ -47,8 +47,8 @@ def decode_with_rosbags(bag: Path) -> dict[str, list[tuple[object, int, int]]]:
                 failures[conn.topic] += 1
                 first_error.setdefault(conn.topic, str(err))
                 continue
-            exact = len(reader.typestore.serialize_cdr(msg, conn.msgtype))
-            out.setdefault(conn.topic, []).append((msg, len(raw), exact))
+            exact = bytes(reader.typestore.serialize_cdr(msg, conn.msgtype, little_endian=bool(raw[1])))
+            out.setdefault(conn.topic, []).append((msg, bytes(raw), exact))
     assert not failures, f'rosbags AnyReader failed on {dict(failures)} ({first_error})'
     return out
 
@@ -107,8 +107,10 @@ def check_bag(bag: Path, written: dict[str, list], *, max_padding: int = 0) -> d
     for topic, refs in written.items():
         for i, ref in enumerate(refs):
             msg, stored, exact = by_rosbags[topic][i]
-            assert 0 <= stored - exact <= max_padding, (
-                f'{topic}[{i}]: {stored} bytes stored, its CDR encoding is {exact} bytes')
+            assert 0 <= len(stored) - len(exact) <= max_padding, (
+                f'{topic}[{i}]: {len(stored)} bytes stored, its CDR encoding is {len(exact)} bytes')
+            if max_padding == 0:  # serialised by the project: byte for byte, alignment gaps included
+                assert stored == exact, f'{topic}[{i}]: the stored bytes differ from its CDR encoding'
             assert_same_values(ref, msg, f'rosbags {topic}[{i}]')
             assert_same_values(ref, by_mcap[topic][i], f'mcap_ros2 {topic}[{i}]')
     return counts
