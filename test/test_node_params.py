@@ -138,13 +138,9 @@ def test_a_misspelt_parameter_in_a_params_file_is_refused_naming_the_nearest(cas
     assert '[INFO]' not in res.stdout + res.stderr, 'a refused node must not say it started'
 
 
-def test_a_misspelt_parameter_given_with_p_or_for_all_nodes_is_refused(tmp_path):
+def test_a_misspelt_parameter_given_with_p_is_refused():
     res = ros2_run('gait_fitter', 'fitter', '-p', 'moed:=per_frame')
     assert res.returncode == 2 and "unknown parameter 'moed'" in res.stderr and "'mode'" in res.stderr, res.stderr
-    p = tmp_path / 'all.yaml'
-    p.write_text('/**:\n  ros__parameters:\n    input_qso: reliable\n')
-    res = ros2_run('gait_tracker', 'tracker', '--params-file', str(p))
-    assert res.returncode == 2 and "unknown parameter 'input_qso'" in res.stderr and "'input_qos'" in res.stderr
 
 
 # -- the start-up line --------------------------------------------------------------------------------
@@ -173,13 +169,20 @@ def _start_up_lines(text: str, logger: str) -> list[str]:
 
 def test_each_node_logs_one_start_up_line_with_its_topics_qos_parameters_and_params_file(tmp_path):
     """Started as a user would (ros2 run, the package's parameter file, a namespace): one INFO line in the ROS
-    logging format names the resolved topics with their QoS, the key parameters and the parameter file."""
-    params_file = str(default_params_file())
+    logging format names the resolved topics with their QoS, the key parameters and the parameter files.
+
+    A second file holds a section for every node (``/**``): a name there may be another node's parameter
+    (camera_height_m is the keyframes' and the fitter's, not the tracker's), so a node that has no such
+    parameter only warns about it, with the nearest name, and starts.
+    """
+    shared = tmp_path / 'shared.yaml'
+    shared.write_text('/**:\n  ros__parameters:\n    camera_height_m: 1.0\n    input_qso: reliable\n')
+    params_file = f'{default_params_file()}, {shared}'
     procs = {}
     for exe, (package, _, _, _) in START_UP.items():
         log = open(tmp_path / f'{exe}.log', 'w+')  # noqa: SIM115 - closed below
-        cmd = [ros2(), 'run', package, exe, '--ros-args', '--params-file', params_file, '-r', '__ns:=/cam1',
-               '-p', 'input_qos:=reliable']
+        cmd = [ros2(), 'run', package, exe, '--ros-args', '--params-file', str(default_params_file()),
+               '--params-file', str(shared), '-r', '__ns:=/cam1', '-p', 'input_qos:=reliable']
         procs[exe] = (subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=_env(),
                                        stdin=subprocess.DEVNULL), log)
     texts: dict[str, str] = {}
@@ -217,7 +220,9 @@ def test_each_node_logs_one_start_up_line_with_its_topics_qos_parameters_and_par
             assert f'/cam1/{topic}' in published, (exe, topic, line)
         assert f'{names.TOPIC_DIAGNOSTICS}' in published and '/parameter_events' not in published, line
         assert 'input_qos=reliable' in line, line
-        assert line.endswith(f'parameter file {params_file}') or f'parameter file {params_file};' in line, line
+        assert line.endswith(f'parameter files {params_file}'), line
+        assert re.search(r"^\[WARN\] .*unknown parameter 'input_qso'.*did you mean 'input_qos'", texts[exe], re.M), exe
+    assert "'camera_height_m'" in texts['tracker'] and "'camera_height_m'" not in texts['fitter']
     assert 'mode=keyframe' in texts['fitter'] and 'max_backlog_frames=30' in texts['tracker']
     assert 'background: running model' in texts['segmenter']
 

@@ -424,14 +424,65 @@ def undeclared_overrides(node: Node) -> list[str]:
     return sorted(n for n in node._parameter_overrides if n not in declared)  # noqa: SLF001
 
 
+def _flat_keys(params: dict, prefix: str = '') -> set[str]:
+    keys: set[str] = set()
+    for k, v in params.items():
+        keys |= _flat_keys(v, f'{prefix}{k}.') if isinstance(v, dict) else {f'{prefix}{k}'}
+    return keys
+
+
+def shared_only_keys(node: Node, argv: Sequence[str]) -> set[str]:
+    """Parameter names that reach ``node`` only through a section of its parameter files meant for every node
+    (``/**``, ``/ns/*``: the section's last name is a wildcard), not through one naming it or through ``-p``."""
+    import yaml
+
+    shared: set[str] = set()
+    own: set[str] = set()
+    for path in ros_params_files(argv):
+        try:
+            with open(path, encoding='utf-8') as f:
+                data = yaml.safe_load(f)
+        except (OSError, yaml.YAMLError):
+            continue  # rcl has already refused a file it cannot read
+        for section, body in (data.items() if isinstance(data, dict) else ()):
+            params = body.get('ros__parameters') if isinstance(body, dict) else None
+            if not isinstance(params, dict):
+                continue
+            last = str(section).rstrip('/').rsplit('/', 1)[-1]
+            if '*' in last:
+                shared |= _flat_keys(params)
+            elif last == node.get_name():
+                own |= _flat_keys(params)
+    in_ros, given = False, set()
+    for a, b in zip(argv, [*argv[1:], None], strict=True):
+        if a in ('--ros-args', '--'):
+            in_ros = a == '--ros-args'
+        elif in_ros and a in ('-p', '--param') and b and ':=' in b:
+            given.add(b.split(':=', 1)[0].rsplit(':', 1)[-1])  # 'node:name:=v' addresses one node by name
+    return shared - own - given
+
+
 def check_overrides(node: Node) -> None:
-    """Refuse (ConfigError naming the key and the nearest valid name) an override that no parameter matches."""
+    """Refuse (ConfigError naming the key and the nearest valid name) an override that no parameter matches.
+
+    A name from a section for every node (``/**``) may belong to another node of the chain: that one is only
+    warned about.
+    """
     unknown = undeclared_overrides(node)
-    if unknown:
-        files = ros_params_files(_process_args if _process_args is not None else sys.argv)
-        source = f' (parameter file {", ".join(files)})' if files else ''
-        check_keys(node.list_parameters([], 0).names, unknown,
-                   where=f'the parameters given to {node.get_fully_qualified_name()}{source}')
+    if not unknown:
+        return
+    argv = _process_args if _process_args is not None else sys.argv
+    files = ros_params_files(argv)
+    source = f' (parameter file{"s" if len(files) > 1 else ""} {", ".join(files)})' if files else ''
+    where = f'the parameters given to {node.get_fully_qualified_name()}{source}'
+    valid = node.list_parameters([], 0).names
+    shared = shared_only_keys(node, argv)
+    for key in (k for k in unknown if k in shared):
+        try:
+            check_keys(valid, [key], where=where)
+        except ConfigError as err:
+            node.get_logger().warning(f'{err} (in a section for all nodes: ignored here)')
+    check_keys(valid, [k for k in unknown if k not in shared], where=where)
 
 
 def describe_qos(qos: QoSProfile) -> str:
@@ -446,7 +497,8 @@ def describe_qos(qos: QoSProfile) -> str:
 
 
 def start_up_line(node: Node, key_parameters: Sequence[str] = (), *, note: str = '') -> str:
-    """What the node does, in one line: topics in and out (resolved names, with QoS), key parameters, params file."""
+    """What the node does, in one line: topics in and out (resolved names, with QoS), key parameters, ``note``,
+    the parameter files."""
     subs = [f'{s.topic_name} [{describe_qos(s.qos_profile)}]' for s in node.subscriptions]
     pubs = []
     for p in node.publishers:
@@ -460,9 +512,10 @@ def start_up_line(node: Node, key_parameters: Sequence[str] = (), *, note: str =
             v = node.get_parameter(name).value
             values.append(f'{name}={"[" + ", ".join(map(str, v)) + "]" if isinstance(v, (list, tuple)) else v}')
     files = ros_params_files(_process_args if _process_args is not None else sys.argv)
-    text = (f'started: subscribes {", ".join(subs) or "nothing"}; publishes {", ".join(pubs) or "nothing"}; '
-            f'parameters {", ".join(values) or "defaults"}; parameter file {", ".join(files) or "none"}')
-    return f'{text}; {note}' if note else text
+    parts = [f'started: subscribes {", ".join(subs) or "nothing"}', f'publishes {", ".join(pubs) or "nothing"}',
+             f'parameters {", ".join(values) or "defaults"}', *([note] if note else []),
+             f'parameter file{"s" if len(files) > 1 else ""} {", ".join(files) or "none"}']
+    return '; '.join(parts)
 
 
 def start_up(node: Node, key_parameters: Sequence[str] = (), *, note: str = '') -> None:

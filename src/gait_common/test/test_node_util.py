@@ -224,3 +224,29 @@ def test_worker_failures_while_shutting_down_are_not_reported_as_bugs():
     w.stop()
     assert w.errors == 0 and w.unhandled_at_shutdown == 3
     assert logged == [('warning', 'shutting down: the messages still queued are not published')]
+
+
+def test_params_files_are_read_from_the_ros_arguments_only():
+    from gait_common.node_util import ros_params_files
+
+    argv = ['fitter', '--params-file', 'not_ros.yaml', '--ros-args', '--params-file', 'a.yaml', '-p', 'x:=1',
+            '--', '--params-file', 'app.yaml', '--ros-args', '--params-file', 'b.yaml']
+    assert ros_params_files(argv) == ['a.yaml', 'b.yaml']
+    assert ros_params_files(['fitter']) == []
+
+
+def test_shared_only_keys_are_those_of_wildcard_sections_not_named_for_the_node(tmp_path):
+    from gait_common.node_util import shared_only_keys
+
+    class Named:
+        def get_name(self) -> str:
+            return 'gait_tracker'
+
+    f = tmp_path / 'p.yaml'
+    f.write_text('/**:\n  ros__parameters:\n    camera_height_m: 1.0\n    window_px: 5\n    events:\n'
+                 '      min_prominence_px: 2.0\n    sync_window_s: 0.1\n'
+                 '/**/gait_tracker:\n  ros__parameters:\n    window_px: 7\n'
+                 'gait_fitter:\n  ros__parameters:\n    mode: keyframe\n')
+    argv = ['tracker', '--ros-args', '--params-file', str(f), '-p', 'sync_window_s:=0.2']
+    # window_px is named for this node (/**/gait_tracker), sync_window_s given with -p: those are its own.
+    assert shared_only_keys(Named(), argv) == {'camera_height_m', 'events.min_prominence_px'}
