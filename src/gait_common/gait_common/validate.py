@@ -193,7 +193,7 @@ def _converter(typ: Any) -> _Conv:
     if origin is tuple:
         args = typing.get_args(typ)
         variadic = len(args) == 2 and args[1] is Ellipsis
-        elems = tuple(_converter(a) for a in (args[:1] if variadic else args))
+        elems = tuple(_field_check(a, None, None) for a in (args[:1] if variadic else args))
 
         def conv_tuple(v: Any) -> tuple[bool, Any]:
             # A YAML list or a ROS array parameter (rclpy gives array.array); the frozen config holds a tuple.
@@ -205,12 +205,14 @@ def _converter(typ: Any) -> _Conv:
             if not variadic and len(seq) != len(elems):
                 return False, v
             out = []
-            for i, x in enumerate(seq):
-                ok, s = elems[0 if variadic else i](x)
+            same = seq is v
+            for x, c in zip(seq, elems * len(seq) if variadic else elems, strict=False):
+                ok, s = c(x)
                 if not ok:
                     return False, v
+                same = same and s is x
                 out.append(s)
-            return True, tuple(out)
+            return True, v if same else tuple(out)  # unchanged: the same object, so nothing is stored again
         return conv_tuple
     return _conv_any  # arrays, nested dataclasses, dicts: the class's own business
 
@@ -250,8 +252,44 @@ def _range_test(rng: Range) -> Callable[[Any], bool]:
     return lambda v: lo <= v <= hi
 
 
-#: Per field: name, annotation, converter, range test (None: no range), choices (None: any), range.
-_Rule = tuple[str, Any, _Conv, Callable[[Any], bool] | None, tuple[str, ...] | None, Range | None]
+def _float_check(rng: Range | None, slow: _Conv) -> _Conv:
+    """The check of a float field, one comparison chain for a Python float (NaN and +-inf fail it), else ``slow``."""
+    lo = -math.inf if rng is None or rng.lo is None else float(rng.lo)
+    hi = math.inf if rng is None or rng.hi is None else float(rng.hi)
+    lo_open = rng is None or rng.lo is None or rng.lo_open  # an infinite bound is open: the value must be finite
+    hi_open = rng is None or rng.hi is None or rng.hi_open
+    if lo_open and hi_open:
+        def check(v: Any) -> tuple[bool, Any]:
+            return (lo < v < hi, v) if type(v) is float else slow(v)
+    elif lo_open:
+        def check(v: Any) -> tuple[bool, Any]:
+            return (lo < v <= hi, v) if type(v) is float else slow(v)
+    elif hi_open:
+        def check(v: Any) -> tuple[bool, Any]:
+            return (lo <= v < hi, v) if type(v) is float else slow(v)
+    else:
+        def check(v: Any) -> tuple[bool, Any]:
+            return (lo <= v <= hi, v) if type(v) is float else slow(v)
+    return check
+
+
+def _field_check(typ: Any, rng: Range | None, opts: tuple[str, ...] | None) -> _Conv:
+    """``check(value) -> (ok, value to store)``: type, range (element-wise for tuples) and choices."""
+    conv = _converter(typ)
+    in_range = None if rng is None else _range_test(rng)
+
+    def check(v: Any) -> tuple[bool, Any]:
+        ok, stored = conv(v)
+        if ok and opts is not None:
+            ok = stored in opts
+        if ok and in_range is not None:
+            ok = all(in_range(x) for x in stored) if type(stored) is tuple else in_range(stored)
+        return ok, stored
+    return _float_check(rng, check) if typ is float and opts is None else check
+
+
+#: Per field: name, check, annotation, range, choices (the last three for the message).
+_Rule = tuple[str, _Conv, Any, Range | None, tuple[str, ...] | None]
 _PLANS: dict[type, tuple[_Rule, ...]] = {}
 
 
@@ -264,9 +302,8 @@ def _plan(cls: type) -> tuple[_Rule, ...]:
             if not f.init:
                 continue
             typ = hints.get(f.name, Any)
-            rng = f.metadata.get(RANGE_KEY)
-            rules.append((f.name, typ, _converter(typ), None if rng is None else _range_test(rng),
-                          f.metadata.get(CHOICES_KEY), rng))
+            rng, opts = f.metadata.get(RANGE_KEY), f.metadata.get(CHOICES_KEY)
+            rules.append((f.name, _field_check(typ, rng, opts), typ, rng, opts))
         plan = _PLANS[cls] = tuple(rules)
     return plan
 
@@ -277,13 +314,9 @@ def validate(obj: Any) -> None:
     Ints given for float fields are stored as floats, lists for tuple fields as tuples, numpy scalars as Python
     ones (also on frozen instances).
     """
-    for name, typ, conv, in_range, opts, rng in _plan(type(obj)):
+    for name, check, typ, rng, opts in _plan(type(obj)):
         value = getattr(obj, name)
-        ok, stored = conv(value)
-        if ok and opts is not None:
-            ok = stored in opts
-        if ok and in_range is not None:
-            ok = all(in_range(x) for x in stored) if type(stored) is tuple else in_range(stored)
+        ok, stored = check(value)
         if not ok:
             msg = f'{type(obj).__name__}.{name} must be {_expected(typ, rng, opts)}, got {value!r}'
             raise ConfigError(msg)
@@ -297,11 +330,7 @@ def check_value(name: str, value: Any, typ: Any, *, rng: Range | None = None,
 
     For parameters outside a config class (node-level parameters); the message names ``name``.
     """
-    ok, stored = _converter(typ)(value)
-    if ok and choices is not None:
-        ok = stored in choices
-    if ok and rng is not None:
-        ok = all(rng.contains(x) for x in stored) if type(stored) is tuple else rng.contains(stored)
+    ok, stored = _field_check(typ, rng, choices)(value)
     if not ok:
         msg = f'{name} must be {_expected(typ, rng, choices)}, got {value!r}'
         raise ConfigError(msg)
