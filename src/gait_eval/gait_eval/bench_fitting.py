@@ -1,897 +1,883 @@
 #!/usr/bin/env python3
-"""Fitting benchmark (issue #4 item 8): joint-angle RMSE, IoU and CPU per frame of three fitting rows side by side.
+"""Fitting accuracy against ground truth the fitter's own model did not make: `make bench-fitting` -> docs/fitting.md.
 
-    make bench-fitting                    # = tools/in_env python -m gait_eval.bench_fitting
-    python -m gait_eval.bench_fitting --quick    # smoke run, writes out/bench_fitting/ instead of docs/
+    make bench-fitting                                   # = tools/in_env python -m gait_eval.bench_fitting
+    python -m gait_eval.bench_fitting --quick            # mocap renders only, no per-frame row -> out/bench_fitting/
+    python -m gait_eval.bench_fitting --only cmu,tired   # sequences whose name contains one of these
 
-Sequences with known joint angles, rendered by the project's superquadric body model (so the silhouette is
-exact and the ground truth is the pose that drew it):
+Every sequence goes the way a user's footage goes: a folder of frames and masks, ``import`` (the project's
+own, in-process: :func:`gait_bringup.import_footage.import_footage`) into an input bag, then ``process``
+(:func:`gait_bringup.process.process_bag`) once per row, and the output bag is scored
+(:mod:`gait_eval.fit_score`). Rows, side by side in one run:
 
-* DeepMimic (``../shared/data/deepmimic_walk``): the mocap limb angles drive our body
-  (:func:`gait_sim.mocap.mocap_to_synthetic`, stance feet planted, key frames = the mocap's heel strikes,
-  :func:`gait_sim.mocap.estimate_key_frames` ``'feet'``). The looping walk at its own speed and
-  time-compressed (the same angles, faster cadence), two body sizes and both directions, and a segment of the
-  long walk (real step-to-step variation). Skipped with a printed reason when the data is absent.
-* the project's own model (:func:`gait_sim.synthesis.synthesize_walk`) at several cadences, heights, kappas
-  and knee / shoulder / elbow factors.
+- ``prior_true``: the normative curves (every factor 1, offset 0) at the phase of the true key frames, no
+  fitting, no image: what the unscaled prior scores when its timing is perfect;
+- ``prior``: ``process --prior-only``: the same pipeline with every factor and offset held at its prior
+  (the fitter's own key frames, phase and placement);
+- ``offline``: ``process`` (the defaults: whole sequence, factors searched once);
+- ``live``: ``process --online`` (exactly as the live node fits);
+- ``per_frame``: ``process --params`` with the fitter's ``mode: per_frame`` (a pose search at every frame).
 
-Every sequence is fitted three times from the same inputs (the same masks, key frames at the nearest whole
-frame, footprints at mid-stance, both confirmed ``--lag`` frames late as an online detector would):
+Sequences:
 
-* ``keyframe``: ``FitterConfig()`` (mode 'keyframe', the defaults, as the live node runs it: each frame
-  released at once, searches within a per-step budget);
-* ``offline``: ``FitterConfig(**OFFLINE_OVERRIDES)``, as ``process`` runs it (the whole sequence: frames held
-  to the end, factors searched once over all of it, key instants refined);
-* ``per_frame``: ``FitterConfig(mode='per_frame')`` (RQI maximised at every frame, no key frames);
-* ``prior``: the untuned normative prior timed by the same key frames: kappa from the closed chain of the
-  footprints (the paper's geometry; until a key frame's leading footprint is confirmed, the fitter's own
-  silhouette fallback), knee / shoulder / elbow factors and body width left at 1
-  (``tune_factors=False``, ``tune_width=False``), no key-instant refinement and no per-frame phase / position
-  correction (``key_frame_time_range_s = phase_search = position_search_m = 0``).
+- ``mocap``: every folder of ``DATA/mocap_renders`` (real mocap walks of other people, drawn by a renderer
+  that is not the project's; the headline table);
+- ``deepmimic``: DeepMimic walks (``DATA/deepmimic_walk``) drawn by :mod:`gait_sim.capsule_render` with
+  bodies that are not the fitter's (own girths and segment proportions, jacket / coat, trousers);
+- ``synthetic``: the fitter's own synthesis (its body and motion model) -- a regression row only, never
+  evidence of accuracy on people;
+- ``casia`` / ``davis``: CASIA-B subject 001 (masks by the project's segmenter) and DAVIS lucia (hand masks),
+  key-frame labels in ``docs/labels``: IoU and key-frame F1 only (no angle truth).
 
-Scores: RMSE per joint in degrees over the fitted frames, the worse of left and right (hip = max(l_p_hip,
-r_p_hip), ...). Left/right: a lateral silhouette hardly tells the legs apart, so the fit is also scored with
-its legs and arms swapped (:func:`mirrored`) and the better of the two is kept, once per sequence and row
-(the whole sequence is swapped or not; a fitter that swaps the legs in the middle of a walk pays for it).
-The per-frame best of the two is reported as well, for information. IoU = RQI of the full-resolution model
-mask against the rendered silhouette, mean over the fitted frames. CPU: ``time.process_time()`` around every
-``step()`` (and the final ``flush()``), per input frame; the ratio per_frame / keyframe is of this run only.
-A fourth, fitter-free reference line gives the RMSE of the normative curves at the ground-truth phase
-(kappa = factors = 1): what a perfectly timed, untuned prior would score.
-
-CASIA-B (optional, ``--casia``): subject 001's six normal walks, masks by background subtraction against
-the empty-room video, key frames from a stand-in detector (local maxima of the feet-region width), no
-footprints; mean IoU only (no ground truth angles). Overlays of it go to ``out/bench_fitting/`` only (the
-data must not be committed).
-
-Outputs: ``docs/fitting.md`` (tables, machine, commit, command, verdict per target) and
-``docs/bench/fitting_*.png`` (model outline and fill over a few frames of one DeepMimic-rendered and one
-synthetic sequence, one strip per row). Nothing is asserted; the verdicts are printed and written.
+Scores per sequence and row: joint RMSE (deg; per joint, hip+knee, shoulder+elbow; left/right resolved once
+per sequence), IoU of the model mask against the input mask, key-frame F1 (+-2 frames, don't-cares neutral),
+footprints found, the factors from ``gait/status`` and the CPU per frame of ``process`` (``time.process_time``
+in the process that ran it). Independent runs go to ``--jobs`` worker processes (default 2).
 """
 
 from __future__ import annotations
 
 import argparse
-import ast
+import json
 import math
 import os
 import platform
+import shutil
 import sys
 import time
-from dataclasses import dataclass, field
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
+from multiprocessing import get_context
 from pathlib import Path
 
 import numpy as np
 
-from gait_common.camera import CameraModel
-from gait_eval import sysinfo
+from gait_eval import fit_score, sysinfo
 from gait_eval.paths import data_root, workspace_root
-from gait_fitter import fitting as _fitting
-from gait_fitter.render import rqi
-from gait_sim.synthesis import SyntheticWalk, synthesize_walk
 
 ROOT = workspace_root()
-#: Joints reported (name, index of the left column in JOINT_NAMES; the right one follows).
-JOINTS = (('hip', 4), ('knee', 6), ('shoulder', 8), ('elbow', 10))
-#: Targets of issue #4 item 8 (degrees; IoU on rendered data; CPU ratio per_frame / keyframe).
-TARGETS = {'hip': 5.0, 'knee': 5.0, 'shoulder': 8.0, 'elbow': 8.0, 'iou': 0.75, 'casia_iou': 0.70, 'cpu_ratio': 5.0}
-#: The untuned prior: no RQI search of any factor, no extension searches (kappa from the footprints).
-PRIOR = dict(key_frame_time_range_s=0.0, phase_search=0.0, position_search_m=0.0, tune_width=False, tune_factors=False)
-#: The three rows, in report order: (name, FitterConfig overrides).
-ROWS = (('keyframe', {}), ('offline', _fitting.OFFLINE_OVERRIDES), ('per_frame', dict(mode='per_frame')),
-        ('prior', PRIOR))
-FPS = 25.0
-
-
-# ------------------------------------------------------------------------------------------------------
-# Sequences
+#: Rows in report order, and their labels.
+ROWS = ('prior_true', 'prior', 'offline', 'live', 'per_frame')
+LABELS = {'prior_true': 'prior, true phase', 'prior': 'prior, own phase', 'offline': 'tuned offline',
+          'live': 'tuned live', 'per_frame': 'per-frame'}
+#: The ``process`` rows: keyword arguments of process_bag (``mode`` goes into the fitter's parameters).
+PROCESS_ROWS = {'prior': {'prior_only': True}, 'offline': {}, 'live': {'online': True},
+                'per_frame': {'mode': 'per_frame'}}
+#: Targets on the mocap_renders sequences (deg, IoU, F1).
+TARGETS = {'no_worse_deg': 0.2, 'hip_knee_mean': 5.0, 'hip_knee_each': 7.0, 'shoulder_elbow_mean': 8.0,
+           'shoulder_elbow_each': 10.0, 'f1': 0.95, 'iou': 0.75, 'dev_f1': 1.0}
+#: Frame rate and camera of the project's own renders (640x480, f = 600 px, optical centre 1 m above the floor).
+RENDER_FPS = 30.0
+RENDER_SIZE = (640, 480)
+RENDER_F_PX = 600.0
+GROUP_TITLES = {'mocap': 'Real mocap walks of other people (mocap_renders)',
+                'deepmimic': 'DeepMimic walks drawn with capsule bodies that are not the fitter\'s',
+                'synthetic': 'Regression only: the fitter\'s own synthesis (its body and motion model)',
+                'casia': 'CASIA-B subject 001 (no angle truth)', 'davis': 'DAVIS lucia (no angle truth)'}
 
 
 @dataclass
 class Sequence:
-    """One rendered walk with ground truth."""
+    """One walk to import and process."""
 
     name: str
-    group: str  # 'deepmimic' or 'synthetic'
-    description: str
-    walk: SyntheticWalk
-    camera: CameraModel
-    masks: list = field(repr=False)
-    fps: float = FPS  # stamps are frame_index / fps (a time-compressed mocap walk is played at FPS)
+    group: str  # 'mocap', 'deepmimic', 'synthetic', 'casia', 'davis'
+    what: str
+    #: A folder with frames/, masks/, camera.yaml, gt.json (rendered into the work folder when ``render`` is set).
+    folder: Path | None = None
+    #: ('capsule' | 'synthetic', kwargs) to render the folder first.
+    render: tuple | None = None
+    #: Footage for import (video or image folder) and its masks / empty-scene clip, for labelled walks.
+    source: Path | None = None
+    masks: Path | None = None
+    background: Path | None = None
+    #: Key-frame labels (gait_eval.bench_keyframes.Labels) of a walk without angle truth.
+    labels: object | None = None
+    fps: float | None = None
 
     @property
-    def n_frames(self) -> int:
-        return len(self.masks)
-
-    @property
-    def border_frames(self) -> int:
-        """Frames whose silhouette touches the image border (partly out of view)."""
-        return sum(1 for m in self.masks if m[0].any() or m[-1].any() or m[:, 0].any() or m[:, -1].any())
+    def has_angles(self) -> bool:
+        return self.group in ('mocap', 'deepmimic', 'synthetic')
 
 
-def _render(walk: SyntheticWalk, cam: CameraModel) -> list:
-    from gait_fitter.render import SilhouetteRenderer
+def render_camera():
+    from gait_common.camera import CameraModel
 
-    r = SilhouetteRenderer(walk.body, cam)
-    return [r.render(p) for p in walk.poses]
-
-
-def synthetic_cases(n_frames: int, quick: bool = False) -> list[tuple[str, str, dict]]:
-    """(name, description, synthesize_walk kwargs) of the project-model walks."""
-    cases = [
-        ('syn_nominal', dict(cadence_steps_per_min=110, height_m=1.75, kappa=1.0, knee_scale=1.0, shoulder_scale=1.0,
-                             elbow_scale=1.0, direction=1, start_phase=0.1, depth_y_m=6.0)),
-        ('syn_fast_small', dict(cadence_steps_per_min=130, height_m=1.55, kappa=1.15, knee_scale=1.2,
-                                shoulder_scale=1.5, elbow_scale=0.8, direction=1, start_phase=0.3, depth_y_m=7.0)),
-        ('syn_slow_tall', dict(cadence_steps_per_min=90, height_m=1.90, kappa=0.9, knee_scale=0.85,
-                               shoulder_scale=0.6, elbow_scale=1.3, direction=-1, start_phase=0.65, depth_y_m=6.0)),
-        ('syn_mid', dict(cadence_steps_per_min=100, height_m=1.65, kappa=1.05, knee_scale=1.1, shoulder_scale=1.2,
-                         elbow_scale=1.1, direction=-1, start_phase=0.85, depth_y_m=5.5)),
-    ]
-    if quick:
-        cases = cases[:1]
-    out = []
-    for name, kw in cases:
-        d = (f'cadence {kw["cadence_steps_per_min"]:g}/min, height {kw["height_m"]:.2f} m, kappa {kw["kappa"]:g}, '
-             f'knee/shoulder/elbow x{kw["knee_scale"]:g}/{kw["shoulder_scale"]:g}/{kw["elbow_scale"]:g}, '
-             f'{"right" if kw["direction"] == 1 else "left"}-going, depth {kw["depth_y_m"]:g} m')
-        out.append((name, d, dict(kw, n_frames=n_frames, fps=FPS)))
-    return out
+    w, h = RENDER_SIZE
+    K = np.array([[RENDER_F_PX, 0.0, w / 2], [0.0, RENDER_F_PX, h / 2], [0.0, 0.0, 1.0]])
+    return CameraModel(K, w, h)
 
 
-def synthetic_sequences(cam: CameraModel, n_frames: int, quick: bool = False) -> list[Sequence]:
-    seqs = []
-    for name, desc, kw in synthetic_cases(n_frames, quick):
-        walk = synthesize_walk(**kw)
-        seqs.append(Sequence(name, 'synthetic', desc, walk, cam, _render(walk, cam)))
-    return seqs
+def capsule_bodies() -> dict:
+    """The capsule bodies of the DeepMimic sequences: builds and clothes unlike the fitter's body model."""
+    from gait_sim.capsule_render import CapsuleBody
+
+    return {
+        'jacket': CapsuleBody(height_m=1.72, thigh_scale=0.97, shank_scale=1.05, pelvis_depth_m=0.31,
+                              chest_depth_m=0.33, thigh_radius_m=(0.095, 0.065), torso_below_hips_m=0.12),
+        'coat': CapsuleBody(height_m=1.62, thigh_scale=1.04, shank_scale=0.94, upper_arm_scale=0.92,
+                            pelvis_depth_m=0.37, chest_depth_m=0.35, torso_below_hips_m=0.22,
+                            thigh_radius_m=(0.11, 0.075), shank_radius_m=(0.065, 0.045), head_radius_m=0.115,
+                            shirt=(60, 70, 140), trousers=(110, 100, 90), sleeves=False),
+        'slim': CapsuleBody(height_m=1.86, thigh_scale=1.05, shank_scale=1.06, trunk_scale=0.96,
+                            forearm_scale=1.06, pelvis_depth_m=0.23, chest_depth_m=0.25,
+                            thigh_radius_m=(0.075, 0.05), shank_radius_m=(0.048, 0.035),
+                            upper_arm_radius_m=(0.042, 0.035), forearm_radius_m=(0.034, 0.026),
+                            shirt=(40, 140, 60), trousers=(40, 40, 40), head_radius_m=0.1),
+    }
 
 
-def deepmimic_sequences(data_dir: Path, cam: CameraModel, n_frames: int,
-                        quick: bool = False) -> tuple[list[Sequence], str]:
-    """DeepMimic-driven walks, or ``([], reason)`` when the data is absent / unreadable."""
-    from gait_fitter.body import BodyShape
-    from gait_sim.mocap import load_deepmimic, mocap_to_synthetic, resample, walk_from_frames
+#: DeepMimic sequences: (name, file, start s, time compression, frames, direction, depth m, body, what).
+DEEPMIMIC = (
+    ('dm-walk-jacket', 'humanoid3d_walk.txt', 0.0, 1.0, 105, 1, 5.5, 'jacket',
+     'the looping walk at its own speed; jacket, slim trousers, longer shanks; right-going'),
+    ('dm-walk-fast-coat', 'humanoid3d_walk.txt', 0.4, 1.2, 100, -1, 5.0, 'coat',
+     'the looping walk time-compressed 1.2x; long coat, wide trousers, bare arms, short upper arms; left-going'),
+    ('dm-long-walk-slim', 'humanoid3d_long_walk1.txt', 11.2, 1.0, 110, 1, 6.0, 'slim',
+     'the long walk from 11.2 s (real step-to-step variation); tall and slim; right-going'),
+)
 
-    data_dir = Path(data_dir)
-    loop, long_walk = data_dir / 'humanoid3d_walk.txt', data_dir / 'humanoid3d_long_walk1.txt'
-    if not loop.exists():
-        return [], f'{loop} not found'
-    try:
-        base = load_deepmimic(loop, loop_cycles=6)
-        long_w = load_deepmimic(long_walk) if long_walk.exists() and not quick else None
-    except (OSError, ValueError) as e:
-        return [], f'could not read the DeepMimic data in {data_dir}: {e}'
-    cadence = 60.0 / (base.cycle_period_s / 2)
-    # (name, source walk, time compression, start time (s), height, direction, depth)
-    specs = [('dm_walk', base, 1.0, 0.0, 1.75, 1, 6.0, 'the looping walk at its own speed'),
-             ('dm_walk_fast_small', base, 1.2, 0.3, 1.60, -1, 5.0, 'the looping walk time-compressed 1.2x')]
-    if long_w is not None:
-        specs.append(('dm_long_walk', long_w, 1.0, 11.2, 1.85, 1, 6.5,
-                      'humanoid3d_long_walk1.txt from 11.2 s (its straightest 4 s; real step-to-step variation)'))
-    if quick:
-        specs = specs[:1]
-    seqs = []
-    for name, src, speed, t0, height, direction, depth, what in specs:
-        # Sample at FPS / speed and play at FPS: the same angles at `speed` times the cadence.
-        r = resample(src, FPS / speed)
-        i0 = int(round(t0 * FPS / speed))
-        if r.n_frames < i0 + n_frames:
-            return [], f'{src.source} is too short for {n_frames} frames from {t0} s'
-        sub = walk_from_frames(r.frames[i0:i0 + n_frames], r.skeleton, dt=speed / FPS,
-                               heading=r.poses[i0:i0 + n_frames, 3], source=r.source)
-        walk = mocap_to_synthetic(sub, body=BodyShape.from_height(height), direction=direction, depth_y_m=depth,
-                                  key_method='feet', yaw='constant')
-        cad = 60.0 * FPS / float(np.median(np.diff(walk.key_frame_indices))) if len(walk.key_frame_indices) > 1 \
-            else cadence * speed
-        desc = (f'{what}: ~{cad:.0f} steps/min, height {height:.2f} m, kappa {walk.scales["kappa"]:.2f} (mocap), '
-                f'{"right" if direction == 1 else "left"}-going, depth {depth:g} m')
-        seqs.append(Sequence(name, 'deepmimic', desc, walk, cam, _render(walk, cam)))
-    return seqs, ''
+
+def find_sequences(data: Path) -> tuple[list[Sequence], list[str]]:
+    """Every sequence whose data is present, and a reason for each group that is absent."""
+    from gait_eval import bench_keyframes
+
+    seqs, skipped = [], []
+    mr = data / 'mocap_renders'
+    folders = sorted(p for p in mr.glob('*') if (p / 'gt.json').is_file()) if mr.is_dir() else []
+    if not folders:
+        skipped.append(f'mocap_renders: no folder with a gt.json under {mr}')
+    for p in folders:
+        g = json.loads((p / 'gt.json').read_text())
+        seqs.append(Sequence(p.name, 'mocap', str(g.get('source', '')), folder=p, fps=float(g.get('fps', 30.0))))
+    dm = data / 'deepmimic_walk'
+    for name, file, t0, speed, n, direction, depth, body, what in DEEPMIMIC:
+        if not (dm / file).is_file():
+            skipped.append(f'{name}: {dm / file} not found')
+            continue
+        seqs.append(Sequence(name, 'deepmimic', what, fps=RENDER_FPS,
+                             render=('capsule', dict(path=str(dm / file), t0=t0, speed=speed, n_frames=n,
+                                                     direction=direction, depth=depth, body=body))))
+    seqs.append(Sequence('own-synthesis', 'synthetic',
+                         'the fitter\'s own body and motion curves: kappa 1.1, knee x1.15, shoulder x1.3 +5 deg, '
+                         'elbow x0.9, 110 steps/min, 1.75 m, right-going (regression only)', fps=RENDER_FPS,
+                         render=('synthetic', dict(n_frames=100, fps=RENDER_FPS, height_m=1.75,
+                                                   cadence_steps_per_min=110.0, kappa=1.1, knee_scale=1.15,
+                                                   shoulder_scale=1.3, shoulder_offset_deg=5.0, elbow_scale=0.9,
+                                                   direction=1, depth_y_m=5.5, start_phase=0.1))))
+    found = bench_keyframes.sequences(data)
+    if not any(n.startswith('casia') for n, _ in found):
+        skipped.append(f'CASIA-B: no labelled walk under {data / "casia_b_090"}')
+    if not any(n.startswith('davis') for n, _ in found):
+        skipped.append(f'DAVIS lucia: not found under {data / "davis_lucia"}')
+    for name, spec in found:
+        group = 'casia' if name.startswith('casia') else 'davis'
+        seqs.append(Sequence(name.replace('_', '-'), group,
+                             'masks by the project\'s segmenter, background from the empty-room clip'
+                             if group == 'casia' else 'hand-annotated masks, panning camera',
+                             source=Path(spec['source']), masks=spec.get('masks'), background=spec.get('background'),
+                             labels=spec['labels']))
+    return seqs, skipped
 
 
 # ------------------------------------------------------------------------------------------------------
-# Fitting and scoring
+# Work done in the worker processes
 
 
-def mirrored(pose):
-    """The same pose with the legs / arms swapped (the lateral left-right ambiguity)."""
-    p = np.array(pose, dtype=float, copy=True)
-    for i in (4, 6, 8, 10):
-        p[..., [i, i + 1]] = p[..., [i + 1, i]]
-    return p
+def _render(seq: Sequence, out: Path) -> Path:
+    """Draw a rendered sequence's folder (frames, masks, camera.yaml, gt.json); returns it."""
+    from gait_sim import render_folder
 
+    kind, kw = seq.render
+    cam = render_camera()
+    if kind == 'capsule':
+        from gait_sim.capsule_render import capsule_walk
+        from gait_sim.mocap import load_deepmimic, resample, walk_from_frames
 
-def fit_inputs(seq: Sequence, lag: int, mod=_fitting) -> list:
-    """The FitInputs of a sequence: ground-truth key frames and mid-stance footprints, confirmed ``lag`` late."""
-    walk, cam = seq.walk, seq.camera
-    stamps = (np.arange(seq.n_frames) * (1e9 / seq.fps)).astype(np.int64)
-    fps = []
-    for f in walk.footprints:
-        if f.first_frame < 0 or f.last_frame - f.first_frame < 4:
-            continue
-        peak = (f.first_frame + f.last_frame) // 2
-        uv, _ = cam.project(np.r_[f.xy, 0.0])
-        fps.append(mod.FootprintInfo(peak, int(stamps[peak]), (float(uv[0]), float(uv[1])), f.first_frame,
-                                     f.last_frame, (float(f.xy[0]), float(f.xy[1]))))
-    out = []
-    for n in range(seq.n_frames):
-        kfs = tuple(mod.KeyFrameInfo(int(k), int(stamps[k])) for k in walk.key_frame_indices if k <= n - lag)[-8:]
-        fpi = tuple(f for f in fps if f.peak_frame_index <= n - lag)[-8:]
-        out.append(mod.FitInput(n, int(stamps[n]), seq.masks[n], mod.CycleInfo(kfs, fpi, None)))
-    return out
-
-
-def run_timed(fitter, inputs):
-    """Results, total CPU (s) and the CPU of the slowest single step() call (s; the final flush() excluded)."""
-    res, worst, t_all = [], 0.0, time.process_time()
-    for inp in inputs:
-        t0 = time.process_time()
-        res += fitter.step(inp)
-        worst = max(worst, time.process_time() - t0)
-    res += fitter.flush()
-    return res, time.process_time() - t_all, worst
-
-
-def joint_errors(P: np.ndarray, G: np.ndarray) -> dict:
-    """Limb-angle errors of poses ``P`` against ground truth ``G`` ((N, 12), rad), l/r ambiguity resolved.
-
-    Returns ``rmse`` ((8,) deg, JOINT_NAMES[4:] order, the sequence scored as fitted or swapped as a whole,
-    whichever has the lower summed limb RMSE), ``swapped`` (bool) and ``rmse_framewise`` ((8,) deg, each
-    frame scored as fitted or swapped, whichever is closer).
-    """
-    P, G = np.atleast_2d(P), np.atleast_2d(G)
-    d1, d2 = (P - G)[:, 4:], (mirrored(P) - G)[:, 4:]
-    e1, e2 = np.sqrt(np.mean(d1 ** 2, axis=0)), np.sqrt(np.mean(d2 ** 2, axis=0))
-    swapped = bool(e2.sum() < e1.sum())
-    pick = np.where((np.sum(d2 ** 2, axis=1) < np.sum(d1 ** 2, axis=1))[:, None], d2, d1)
-    return {'rmse': np.degrees(e2 if swapped else e1), 'swapped': swapped,
-            'rmse_framewise': np.degrees(np.sqrt(np.mean(pick ** 2, axis=0)))}
-
-
-def per_joint(rmse8: np.ndarray) -> dict[str, float]:
-    """{'hip': max(l, r), 'knee': ..., 'shoulder': ..., 'elbow': ...} of an (8,) RMSE (JOINT_NAMES[4:] order)."""
-    return {name: float(max(rmse8[i - 4], rmse8[i - 3])) for name, i in JOINTS}
-
-
-def fit_row(seq: Sequence, overrides: dict, lag: int, mod=_fitting) -> dict:
-    """Fit one sequence with ``FitterConfig(**overrides)``; scores, CPU and the model masks."""
-    body = seq.walk.body
-    cfg = mod.FitterConfig(**dict(dict(footprint_foot_fraction=body.heel_m / body.foot_length_m), **overrides))
-    fitter = mod.GaitFitter(cfg, seq.camera)
-    inputs = fit_inputs(seq, lag, mod)
-    res, cpu, worst = run_timed(fitter, inputs)
-    res = sorted(res, key=lambda r: r.frame_index)
-    ok = [r for r in res if r.fitted and r.pose is not None]
-    row = {'frames': seq.n_frames, 'fitted': len(ok), 'cpu_ms': 1e3 * cpu / seq.n_frames, 'worst_step_ms': 1e3 * worst,
-           'renders': int(getattr(fitter, 'stats', {}).get('renders', -1)),
-           'factors': _factors(fitter),
-           'reasons': sorted({r.reason for r in res if not r.fitted}),
-           'masks': {r.frame_index: r.model_mask for r in ok if r.model_mask is not None}}
-    if not ok:
-        row.update(rmse=dict.fromkeys(('hip', 'knee', 'shoulder', 'elbow'), math.nan), iou=math.nan,
-                   swapped=False, rmse_framewise={}, sq=np.full(8, math.nan), n_scored=0)
-        return row
-    idx = [r.frame_index for r in ok]
-    P, G = np.array([r.pose for r in ok]), seq.walk.poses[idx]
-    e = joint_errors(P, G)
-    Pm = mirrored(P) if e['swapped'] else P
-    row.update(rmse=per_joint(e['rmse']), rmse_framewise=per_joint(e['rmse_framewise']), swapped=e['swapped'],
-               sq=np.sum(np.degrees(Pm - G)[:, 4:] ** 2, axis=0), n_scored=len(ok),
-               iou=float(np.mean([rqi(r.model_mask, seq.masks[r.frame_index]) for r in ok])),
-               ious={r.frame_index: rqi(r.model_mask, seq.masks[r.frame_index]) for r in ok})
-    return row
-
-
-def _factors(fitter) -> tuple[float, ...]:
-    """(knee, shoulder, elbow, shoulder offset in degrees) of a fitter; () when it has none."""
-    if not hasattr(fitter, 'factors'):
-        return ()
-    return tuple(float(v) for v in fitter.factors) + (math.degrees(getattr(fitter, 'shoulder_offset', 0.0)),)
-
-
-def _factors_text(f: tuple[float, ...]) -> str:
-    if len(f) < 3:
-        return '-'
-    return '/'.join(f'{v:.2f}' for v in f[:3]) + (f' ({f[3]:+.1f} deg)' if len(f) > 3 else '')
-
-
-def oracle_prior(seq: Sequence) -> dict[str, float]:
-    """RMSE (deg, per joint) of the normative curves at the ground-truth phase, kappa = factors = 1 (no fitting)."""
-    A = seq.walk.motion.angles(seq.walk.phases)
-    P = seq.walk.poses.copy()
-    P[:, 4:] = A
-    e = joint_errors(P, seq.walk.poses)['rmse']
-    return dict(per_joint(e), sq=(e ** 2) * seq.walk.n_frames, n=seq.walk.n_frames)
-
-
-def run_benchmark(seqs: list[Sequence], *, rows=ROWS, lag: int = 3, log=print, extra_mods: dict | None = None) -> dict:
-    """Fit every sequence with every row. Returns ``{'sequences': [...], 'summary': {...}}``.
-
-    Each sequence entry: ``name, group, description, frames, border_frames, oracle`` (per-joint RMSE of the
-    perfectly timed prior) and ``rows`` ({row name: fit_row() dict}). ``summary``: {group: {row: pooled
-    figures}} for the groups 'deepmimic', 'synthetic' and 'all' (RMSE pooled over the frames, IoU mean of the
-    sequence means, CPU total / frames, ``cpu_ratio`` = that row's CPU per frame / keyframe's).
-    """
-    out = []
-    for seq in seqs:
-        log(f'-- {seq.name} ({seq.group}, {seq.n_frames} frames, {seq.border_frames} touching the border): '
-            f'{seq.description}')
-        entry = {'name': seq.name, 'group': seq.group, 'description': seq.description, 'frames': seq.n_frames,
-                 'border_frames': seq.border_frames, 'oracle': oracle_prior(seq), 'rows': {}}
-        for name, kw in rows:
-            mod = (extra_mods or {}).get(name, _fitting)
-            r = fit_row(seq, kw, lag, mod)
-            entry['rows'][name] = r
-            log(f'  {name:12s} ' + row_text(r, entry['rows'].get('keyframe')))
-        o = entry['oracle']
-        log(f'  {"(oracle prior)":12s} hip {o["hip"]:4.1f} knee {o["knee"]:4.1f} shoulder {o["shoulder"]:4.1f} '
-            f'elbow {o["elbow"]:4.1f} deg (normative curves at the true phase, no fitting)')
-        out.append(entry)
-    return {'sequences': out, 'summary': summarise(out, [n for n, _ in rows])}
-
-
-def row_text(r: dict, ref: dict | None) -> str:
-    rm = r['rmse']
-    ratio = f'  x{r["cpu_ms"] / ref["cpu_ms"]:.2f} keyframe CPU' if ref is not None and ref is not r else ''
-    return (f'hip {rm["hip"]:4.1f} knee {rm["knee"]:4.1f} shoulder {rm["shoulder"]:4.1f} elbow {rm["elbow"]:4.1f} deg'
-            f'{" (l/r swapped)" if r["swapped"] else ""}  IoU {r["iou"]:.3f}  cpu {r["cpu_ms"]:6.1f} ms/frame '
-            f'(worst step {r["worst_step_ms"]:4.0f} ms){ratio}  fitted {r["fitted"]}/{r["frames"]}')
-
-
-def summarise(entries: list[dict], row_names: list[str]) -> dict:
-    summary = {}
-    for group in ('deepmimic', 'synthetic', 'all'):
-        es = [e for e in entries if group in ('all', e['group'])]
-        if not es:
-            continue
-        g = {}
-        for name in row_names:
-            rs = [e['rows'][name] for e in es]
-            n = sum(r['n_scored'] for r in rs)
-            sq = np.sum([r['sq'] for r in rs if r['n_scored']], axis=0) if n else np.full(8, math.nan)
-            rmse = per_joint(np.sqrt(sq / n)) if n else dict.fromkeys(('hip', 'knee', 'shoulder', 'elbow'), math.nan)
-            frames = sum(r['frames'] for r in rs)
-            g[name] = {'rmse': rmse, 'iou': float(np.mean([r['iou'] for r in rs])),
-                       'cpu_ms': float(sum(r['cpu_ms'] * r['frames'] for r in rs) / frames),
-                       'fitted': sum(r['fitted'] for r in rs), 'frames': frames, 'sequences': len(rs),
-                       'swapped': sum(r['swapped'] for r in rs)}
-        ref = g.get('keyframe')
-        for v in g.values():
-            v['cpu_ratio'] = v['cpu_ms'] / ref['cpu_ms'] if ref else math.nan
-        n = sum(e['oracle']['n'] for e in es)
-        g['oracle prior'] = {'rmse': per_joint(np.sqrt(np.sum([e['oracle']['sq'] for e in es], axis=0) / n)),
-                             'iou': math.nan, 'cpu_ms': math.nan, 'cpu_ratio': math.nan, 'fitted': 0, 'frames': n,
-                             'sequences': len(es), 'swapped': 0}
-        summary[group] = g
-    return summary
-
-
-def reading(summary: dict) -> list[str]:
-    """Generated notes: how much of the keyframe row's error the perfectly timed prior already has, etc."""
-    L = ['### Reading the figures', '']
-    for group in ('deepmimic', 'synthetic'):
-        g = summary.get(group)
-        if not g or 'keyframe' not in g:
-            continue
-        k, o = g['keyframe'], g['oracle prior']
-        miss = [j for j in ('hip', 'knee', 'shoulder', 'elbow') if k['rmse'][j] > TARGETS[j]]
-        label = 'DeepMimic-rendered' if group == 'deepmimic' else 'synthetic'
-        if miss:
-            parts = [f'{j} {k["rmse"][j]:.1f} deg (oracle prior {o["rmse"][j]:.1f}: '
-                     + ('the perfectly timed untuned curve is over the target already: the fit has to correct the '
-                        'curve\'s shape, with factors about zero and, for the shoulder, an offset)'
-                        if o['rmse'][j] > TARGETS[j] else
-                        'within the target, so the miss is the fit\'s)') for j in miss]
-            L.append(f'- {label}: keyframe misses {"; ".join(parts)}.')
-        else:
-            L.append(f'- {label}: keyframe meets every joint target.')
-        if 'prior' in g:
-            p = g['prior']
-            L.append(f'- {label}: tuning vs the untuned prior: hip {p["rmse"]["hip"]:.1f} -> {k["rmse"]["hip"]:.1f}, '
-                     f'knee {p["rmse"]["knee"]:.1f} -> {k["rmse"]["knee"]:.1f}, shoulder {p["rmse"]["shoulder"]:.1f} -> '
-                     f'{k["rmse"]["shoulder"]:.1f}, elbow {p["rmse"]["elbow"]:.1f} -> {k["rmse"]["elbow"]:.1f} deg, IoU '
-                     f'{p["iou"]:.3f} -> {k["iou"]:.3f}, for {k["cpu_ms"] / p["cpu_ms"]:.1f}x its CPU.')
-        if 'per_frame' in g:
-            p = g['per_frame']
-            L.append(f'- {label}: per_frame: IoU {p["iou"]:.3f} (keyframe {k["iou"]:.3f}) with joint RMSE '
-                     f'{min(p["rmse"].values()):.0f}-{max(p["rmse"].values()):.0f} deg.')
-    L.append('')
-    return L
-
-
-def verdicts(summary: dict, casia: dict | None = None) -> list[tuple[str, str, str]]:
-    """(target, measured, verdict) lines for the keyframe row (pooled over each group of rendered sequences)."""
-    out = []
-    for group, row in [(g, r) for g in ('deepmimic', 'synthetic', 'all') for r in ('keyframe', 'offline')]:
-        g = summary.get(group)
-        if not g or row not in g:
-            continue
-        k = g[row]
-        label = {'deepmimic': 'DeepMimic-rendered', 'synthetic': 'synthetic', 'all': 'all rendered'}[group]
-        label = f'{row} row, {label}'
-        for j in ('hip', 'knee', 'shoulder', 'elbow'):
-            v = k['rmse'][j]
-            out.append((f'{j} RMSE <= {TARGETS[j]:g} deg ({label})', f'{v:.1f} deg',
-                        'holds' if v <= TARGETS[j] else f'misses by {v - TARGETS[j]:.1f} deg'))
-        out.append((f'mean IoU >= {TARGETS["iou"]:.2f} ({label})', f'{k["iou"]:.3f}',
-                    'holds' if k['iou'] >= TARGETS['iou'] else f'misses by {TARGETS["iou"] - k["iou"]:.3f}'))
-        if 'per_frame' in g:
-            p = g['per_frame']
-            ratio = p['cpu_ms'] / k['cpu_ms']
-            worse = [j for j in ('hip', 'knee', 'shoulder', 'elbow') if k['rmse'][j] > p['rmse'][j]]
-            out.append((f'CPU <= per_frame / {TARGETS["cpu_ratio"]:g} ({label}, this run)',
-                        f'per_frame / {row} = {ratio:.2f}',
-                        'holds' if ratio >= TARGETS['cpu_ratio'] else f'misses ({ratio:.2f}x < {TARGETS["cpu_ratio"]:g}x)'))
-            out.append((f'RMSE <= per_frame RMSE, every joint ({label})',
-                        ', '.join(f'{j} {k["rmse"][j]:.1f}/{p["rmse"][j]:.1f}' for j in ('hip', 'knee', 'shoulder',
-                                                                                          'elbow')),
-                        'holds' if not worse else f'misses ({", ".join(worse)} worse)'))
-        if 'prior' in g:
-            p = g['prior']
-            better = [j for j in ('hip', 'knee') if k['rmse'][j] < p['rmse'][j]]
-            out.append((f'tuning beats the untuned prior, hip and knee ({label}; issue #4, not a numeric target)',
-                        ', '.join(f'{j} {k["rmse"][j]:.1f}/{p["rmse"][j]:.1f}' for j in ('hip', 'knee')) +
-                        f'; IoU {k["iou"]:.3f}/{p["iou"]:.3f}',
-                        'holds' if len(better) == 2 else
-                        (f'partly ({", ".join(better)} better)' if better else 'misses (not better)')))
-    if casia and casia.get('walks'):
-        for row in ('keyframe', 'offline'):
-            if row not in casia['walks'][0]['rows']:
-                continue
-            v = float(np.mean([w['rows'][row]['iou'] for w in casia['walks']]))
-            out.append((f'mean IoU >= {TARGETS["casia_iou"]:.2f} on the CASIA 001 walks ({row} row; stand-in key '
-                        'frames, no footprints: the pipeline\'s own figure is in docs/keyframes.md)', f'{v:.3f}',
-                        'holds' if v >= TARGETS['casia_iou'] else f'misses by {TARGETS["casia_iou"] - v:.3f}'))
-    return out
-
-
-# ------------------------------------------------------------------------------------------------------
-# Overlays (cv2 only)
-
-
-def overlay_strip(seq: Sequence, entry: dict, frames: list[int], path: Path, *, rows=('keyframe', 'per_frame', 'prior'),
-                  scale: int = 2, images: list | None = None) -> None:
-    """Model fill (translucent) and outline over ``frames`` of the rendered colour video, one strip per row."""
-    import cv2
-
-    from gait_sim.synthesis import render_frames
-
-    if images is None:
-        want = set(frames)
-        images = {}
-        for i, (img, _) in enumerate(render_frames(seq.walk, seq.camera, textured=True)):
-            if i in want:
-                images[i] = img
-            if i >= max(frames):
-                break
+        src = Path(kw['path'])
+        loop = 'long' not in src.name
+        walk = load_deepmimic(src, loop_cycles=6) if loop else load_deepmimic(src)
+        r = resample(walk, RENDER_FPS / kw['speed'])  # sampled at fps / speed, played at fps: speed x the cadence
+        i0, n = int(round(kw['t0'] * RENDER_FPS / kw['speed'])), kw['n_frames']
+        if r.n_frames < i0 + n:
+            msg = f'{src} is too short for {n} frames from {kw["t0"]} s'
+            raise ValueError(msg)
+        sub = walk_from_frames(r.frames[i0:i0 + n], r.skeleton, dt=kw['speed'] / RENDER_FPS,
+                               heading=r.poses[i0:i0 + n, 3], source=src.name)
+        cw = capsule_walk(sub, capsule_bodies()[kw['body']], direction=kw['direction'], depth_y_m=kw['depth'])
+        render_folder.write_capsule_folder(out, cw, cam, name=seq.name, fps=RENDER_FPS)
     else:
-        images = dict(zip(frames, images, strict=True))
-    # Crop: the union of every silhouette and model mask shown, padded.
-    union = np.zeros(seq.masks[0].shape, bool)
-    for i in frames:
-        union |= seq.masks[i]
-        for r in rows:
-            m = entry['rows'].get(r, {}).get('masks', {}).get(i)
-            if m is not None:
-                union |= m
-    ys, xs = np.nonzero(union)
-    H, W = union.shape
-    y0, y1 = max(0, ys.min() - 12), min(H, ys.max() + 13)
-    colours = {'keyframe': (60, 220, 60), 'per_frame': (40, 160, 255), 'prior': (255, 120, 200)}
-    strips = []
-    for r in rows:
-        if r not in entry['rows']:
-            continue
-        tiles = []
-        for i in frames:
-            img = images[i].copy()
-            m = entry['rows'][r]['masks'].get(i)
-            col = colours.get(r, (0, 255, 255))
-            if m is not None:
-                fill = img.copy()
-                fill[m] = col
-                img = cv2.addWeighted(fill, 0.35, img, 0.65, 0)
-                cs, _ = cv2.findContours(m.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
-                cv2.drawContours(img, cs, -1, col, 1, lineType=cv2.LINE_8)
-            ms = seq.masks[i]
-            cx = int(np.mean(np.nonzero(ms)[1])) if ms.any() else W // 2
-            half = max(60, (y1 - y0) // 2)
-            x0 = int(np.clip(cx - half, 0, max(0, W - 2 * half)))
-            tile = img[y0:y1, x0:x0 + 2 * half]
-            tile = cv2.resize(tile, (tile.shape[1] * scale, tile.shape[0] * scale), interpolation=cv2.INTER_NEAREST)
-            iou = entry['rows'][r].get('ious', {}).get(i, math.nan)
-            label = f'{r} f{i} IoU {iou:.2f}'
-            (tw, th), _ = cv2.getTextSize(label, cv2.FONT_HERSHEY_SIMPLEX, 0.45, 1)
-            cv2.rectangle(tile, (0, 0), (tw + 6, th + 8), (255, 255, 255), -1)
-            cv2.putText(tile, label, (3, th + 4), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
-            tiles.append(tile)
-        h = max(t.shape[0] for t in tiles)
-        tiles = [cv2.copyMakeBorder(t, 0, h - t.shape[0], 0, 2, cv2.BORDER_CONSTANT, value=(255, 255, 255))
-                 for t in tiles]
-        strips.append(np.hstack(tiles))
-    w = max(s.shape[1] for s in strips)
-    strips = [cv2.copyMakeBorder(s, 0, 2, 0, w - s.shape[1], cv2.BORDER_CONSTANT, value=(255, 255, 255)) for s in strips]
-    path.parent.mkdir(parents=True, exist_ok=True)
-    cv2.imwrite(str(path), np.vstack(strips))
+        from gait_sim.synthesis import synthesize_walk
+
+        render_folder.write_synthetic_folder(out, synthesize_walk(**kw), cam, name=seq.name)
+    return out
 
 
-def overlay_frames(entry: dict, n: int = 5) -> list[int]:
-    """``n`` frames spread over the second half of the walk (after the first key frames), where all rows fit."""
-    common = None
-    for r in entry['rows'].values():
-        s = set(r['masks'])
-        common = s if common is None else common & s
-    idx = sorted(common or [])
-    if not idx:
-        return []
-    lo = idx[len(idx) // 3]
-    sel = np.linspace(lo, idx[-1], n).round().astype(int)
-    return sorted({min(idx, key=lambda k, s=s: abs(k - s)) for s in sel})
+def prepare(seq: Sequence, work: Path) -> dict:
+    """Render (if needed) and import one sequence; returns the paths and the import's facts."""
+    from gait_bringup.import_footage import import_footage
+
+    d = work / seq.name
+    d.mkdir(parents=True, exist_ok=True)
+    folder = seq.folder
+    if seq.render is not None:
+        folder = _render(seq, d / 'render')
+    in_bag = d / 'in'
+    if folder is not None:
+        imp = import_footage(folder / 'frames', in_bag, masks=folder / 'masks', camera_info=folder / 'camera.yaml',
+                             fps=seq.fps, overwrite=True)
+    else:
+        imp = import_footage(seq.source, in_bag, masks=seq.masks, background=seq.background, fps=seq.fps,
+                             overwrite=True)
+    return {'in_bag': str(in_bag), 'folder': str(folder) if folder else None, 'frames': imp.frames,
+            'width': imp.width, 'height': imp.height}
+
+
+def per_frame_params(path: Path) -> Path:
+    """The default parameters file with the fitter's ``mode: per_frame`` (what a user passes as --params)."""
+    import yaml
+
+    from gait_bringup.pipeline import load_params
+
+    p = load_params()
+    p.setdefault('gait_fitter', {})['mode'] = 'per_frame'
+    path.write_text(yaml.safe_dump({node: {'ros__parameters': v} for node, v in p.items()}, sort_keys=False))
+    return path
+
+
+def masks_of_bag(in_bag: str | Path) -> list[np.ndarray]:
+    """The input bag's masks in order, as bool arrays."""
+    from rclpy.serialization import deserialize_message
+
+    from gait_bringup.bagio import read_raw, ros_message_class
+    from gait_common import names
+    from gait_common.msgconv import mask_msg_to_bool
+
+    return [mask_msg_to_bool(deserialize_message(raw, ros_message_class(t)))
+            for _, t, _, raw in read_raw(in_bag, topics=['/' + names.TOPIC_MASK])]
+
+
+def labelled_score(out: fit_score.FitOutput, lab) -> dict:
+    """IoU and key-frame scores of a walk with key-frame labels only (``bench_keyframes.Labels``: the person is
+    in view over ``first..last``)."""
+    fitted = sorted(i for i, s in out.statuses.items() if s.outcome == 0)
+    in_view = [i for i in fitted if lab.first <= i <= lab.last]
+    res = {'frames': lab.last - lab.first + 1, 'fitted': len(in_view), 'fitted_all': len(fitted),
+           'iou': float(np.mean([out.ious.get(i, 0.0) for i in range(lab.first, lab.last + 1)])),
+           'iou_fitted_all': float(np.mean([out.ious[i] for i in fitted if i in out.ious])) if fitted else math.nan}
+    for tol in (1, 2):
+        res[f'key_frames_{tol}'] = fit_score.match_key_frames(out.key_frames, lab.frames, tol=tol, lo=lab.first,
+                                                              hi=lab.last)
+    res['key_frames'] = dict(res['key_frames_2'], found=list(out.key_frames), truth=list(lab.frames))
+    res['footprints'] = {'published': len(out.footprints)}
+    res['factors'] = fit_score.factors_of([out.statuses[i] for i in in_view])
+    return res
+
+
+def run_row(seq: Sequence, row: str, prep: dict, work: Path) -> dict:
+    """``process`` one input bag as ``row`` and score the output."""
+    from gait_bringup.pipeline import load_params
+    from gait_bringup.process import process_bag
+
+    kw = dict(PROCESS_ROWS[row])
+    mode = kw.pop('mode', None)
+    params = load_params(per_frame_params(work / seq.name / 'per_frame.yaml')) if mode == 'per_frame' else None
+    out_bag = work / seq.name / row
+    summary, report = process_bag(prep['in_bag'], out_bag, params=params, overwrite=True, **kw)
+    if report.errors or report.truncated:
+        msg = f'{seq.name}/{row}: reading the input bag failed: {report.summary()} {report.errors}'
+        raise RuntimeError(msg)
+    if seq.has_angles:
+        gt = Path(prep['folder']) / 'gt.json'
+        out = fit_score.read_output(out_bag, fit_score.load_masks(Path(prep['folder']) / 'masks'))
+        res = fit_score.score_output(out, fit_score.load_ground_truth(gt))
+        person = fit_score.load_ground_truth(gt).person_frames
+        res['angles'] = np.array([out.poses[i][4:] if i in out.poses else np.full(8, np.nan) for i in person])
+    else:
+        out = fit_score.read_output(out_bag, masks_of_bag(prep['in_bag']))
+        res = labelled_score(out, seq.labels)
+    n = max(summary.frames_in, 1)
+    t = summary.stage_cpu_s
+    res['cpu_ms'] = {'tracker': 1e3 * t.tracker / n, 'keyframes': 1e3 * t.keyframes / n, 'fitter': 1e3 * t.fitter / n,
+                     'total': 1e3 * (t.tracker + t.keyframes + t.fitter) / n}
+    res['wall_s'] = summary.wall_s
+    res['out_bag'] = str(out_bag)
+    return res
+
+
+def _prepare_job(seq: Sequence, work: str) -> tuple[str, dict]:
+    return seq.name, prepare(seq, Path(work))
+
+
+def _row_job(seq: Sequence, row: str, prep: dict, work: str) -> tuple[str, str, dict]:
+    return seq.name, row, run_row(seq, row, prep, Path(work))
 
 
 # ------------------------------------------------------------------------------------------------------
-# CASIA-B (optional, real silhouettes, IoU only)
+# Driving the runs
 
 
-def casia_masks(path: Path, bkgrd: Path):
+def run_all(seqs: list[Sequence], *, rows: tuple[str, ...], work: Path, jobs: int = 2, log=print) -> dict:
+    """Prepare every sequence and run every row; ``{name: {'prep': ..., 'rows': {row: score}}}``."""
+    results: dict[str, dict] = {s.name: {'rows': {}} for s in seqs}
+    by_name = {s.name: s for s in seqs}
+    proc_rows = [r for r in rows if r in PROCESS_ROWS]
+    # Costliest first, so the two workers end together.
+    order = sorted(proc_rows, key=lambda r: ('per_frame', 'live', 'offline', 'prior').index(r))
+    ctx = get_context('spawn')
+    with ProcessPoolExecutor(max_workers=max(1, jobs), mp_context=ctx) as pool:
+        pending = {pool.submit(_prepare_job, s, str(work)) for s in seqs}
+        while pending:
+            fut = next(as_completed(pending))
+            pending.remove(fut)
+            res = fut.result()
+            if len(res) == 2:  # a prepared sequence: queue its rows
+                name, prep = res
+                results[name]['prep'] = prep
+                log(f'-- {name}: imported {prep["frames"]} frames ({prep["width"]}x{prep["height"]})')
+                pending |= {pool.submit(_row_job, by_name[name], r, prep, str(work)) for r in order}
+            else:
+                name, row, score = res
+                results[name]['rows'][row] = score
+                log(f'   {name:22s} {row:10s} ' + row_text(score))
+    for s in seqs:
+        if 'prior_true' in rows and s.has_angles:
+            gt = fit_score.load_ground_truth(Path(results[s.name]['prep']['folder']) / 'gt.json')
+            results[s.name]['rows']['prior_true'] = fit_score.prior_true_phase(gt)
+            log(f'   {s.name:22s} {"prior_true":10s} ' + row_text(results[s.name]['rows']['prior_true']))
+        results[s.name]['rows'] = {r: results[s.name]['rows'][r] for r in rows if r in results[s.name]['rows']}
+    return results
+
+
+def _f(v, spec: str = '.1f') -> str:
+    return 'n/a' if v is None or (isinstance(v, float) and not math.isfinite(v)) else format(v, spec)
+
+
+def row_text(r: dict) -> str:
+    parts = []
+    if 'hip_knee' in r:
+        parts.append(f'hip+knee {_f(r["hip_knee"])} shoulder+elbow {_f(r["shoulder_elbow"])} deg')
+    if 'iou' in r:
+        parts.append(f'IoU {_f(r["iou"], ".3f")}')
+    if 'key_frames' in r:
+        parts.append(f'F1 {_f(r["key_frames"]["f1"], ".2f")}')
+    if 'cpu_ms' in r:
+        parts.append(f'CPU {_f(r["cpu_ms"]["total"])} ms/frame')
+    return '  '.join(parts)
+
+
+# ------------------------------------------------------------------------------------------------------
+# Summaries and verdicts
+
+
+def _mean(vals) -> float:
+    v = [x for x in vals if x is not None and math.isfinite(x)]
+    return float(np.mean(v)) if v else math.nan
+
+
+def group_means(results: dict, names: list[str], rows: tuple[str, ...]) -> dict:
+    """Mean over the sequences of each row's hip+knee, shoulder+elbow, per joint, IoU and F1 (NaN-skipping)."""
+    out = {}
+    for row in rows:
+        rs = [results[n]['rows'][row] for n in names if row in results[n]['rows']]
+        if not rs:
+            continue
+        m = {k: _mean([r.get(k, math.nan) for r in rs]) for k in ('hip_knee', 'shoulder_elbow', 'iou')}
+        m['rmse'] = {j: _mean([r['rmse'][j] for r in rs if 'rmse' in r]) for j in fit_score.JOINTS}
+        m['f1'] = _mean([r['key_frames']['f1'] for r in rs if 'key_frames' in r])
+        m['cpu_ms'] = _mean([r['cpu_ms']['total'] for r in rs if 'cpu_ms' in r])
+        out[row] = m
+    return out
+
+
+def verdicts(results: dict, mocap: list[str], dev: list[str]) -> list[tuple[str, str, str]]:
+    """(target, measured, verdict) of the issue's "done when" targets, on this run."""
+    T = TARGETS
+    out: list[tuple[str, str, str]] = []
+    if not mocap:
+        return out
+
+    def rows_of(n):
+        return results[n]['rows']
+
+    means = group_means(results, mocap, ROWS)
+    for tuned in ('offline', 'live'):
+        if tuned not in means or 'prior' not in means:
+            continue
+        for g, label in (('hip_knee', 'hip+knee'), ('shoulder_elbow', 'shoulder+elbow')):
+            diffs = [(n, rows_of(n)[tuned][g] - rows_of(n)['prior'][g]) for n in mocap
+                     if math.isfinite(rows_of(n)[tuned][g]) and math.isfinite(rows_of(n)['prior'][g])]
+            worst = max(diffs, key=lambda d: d[1]) if diffs else None
+            bad = [n for n, d in diffs if d > T['no_worse_deg']]
+            mt, mp = means[tuned][g], means['prior'][g]
+            ok = not bad and mt < mp
+            out.append((f'{LABELS[tuned]} never worse than the prior with its own phase by > {T["no_worse_deg"]} deg, '
+                        f'{label}, and better on the mean',
+                        f'mean {_f(mt)} vs {_f(mp)}; worst {worst[0]} {worst[1]:+.1f}' if worst else 'n/a',
+                        'holds' if ok else 'misses (' + (f'worse on {", ".join(bad)}' if bad else 'not better on the mean')
+                        + (', not better on the mean' if bad and not mt < mp else '') + ')'))
+        for g, label, mean_t, each_t in (('hip_knee', 'hip+knee', T['hip_knee_mean'], T['hip_knee_each']),
+                                         ('shoulder_elbow', 'shoulder+elbow', T['shoulder_elbow_mean'],
+                                          T['shoulder_elbow_each'])):
+            vals = [(n, rows_of(n)[tuned][g]) for n in mocap if math.isfinite(rows_of(n)[tuned][g])]
+            m = means[tuned][g]
+            over = [n for n, v in vals if v > each_t]
+            worst = max(vals, key=lambda x: x[1]) if vals else ('', math.nan)
+            out.append((f'{LABELS[tuned]} {label} RMSE <= {mean_t:g} deg on the mean, <= {each_t:g} on each',
+                        f'mean {_f(m)}; worst {worst[0]} {_f(worst[1])}',
+                        'holds' if m <= mean_t and not over else
+                        'misses (' + ', '.join(([f'mean {m - mean_t:+.1f}'] if m > mean_t else [])
+                                               + [f'{n} {v:.1f}' for n, v in vals if v > each_t]) + ')'))
+        ious = [(n, rows_of(n)[tuned]['iou']) for n in mocap]
+        low = [(n, v) for n, v in ious if not v >= T['iou']]
+        out.append((f'{LABELS[tuned]} model IoU >= {T["iou"]:.2f} on every sequence',
+                    f'mean {_f(means[tuned]["iou"], ".3f")}; lowest {min(ious, key=lambda x: x[1])[0]} '
+                    f'{_f(min(v for _, v in ious), ".3f")}',
+                    'holds' if not low else f'misses on {len(low)} of {len(ious)}'))
+    f1 = [(n, rows_of(n)['offline']['key_frames']['f1']) for n in mocap if 'offline' in rows_of(n)]
+    if f1:
+        low = [(n, v) for n, v in f1 if not v >= T['f1']]
+        out.append((f'key-frame F1(+-2) >= {T["f1"]:.2f} on every sequence',
+                    ', '.join(f'{n} {_f(v, ".2f")}' for n, v in f1),
+                    'holds' if not low else 'misses (' + ', '.join(f'{n} {v:.2f}' for n, v in low) + ')'))
+    dev_f1 = [(n, rows_of(n)['offline']['key_frames']['f1']) for n in dev if 'offline' in rows_of(n)]
+    if dev_f1:
+        low = [(n, v) for n, v in dev_f1 if not v >= T['dev_f1']]
+        out.append((f'CASIA-B / DAVIS dev walks: key-frame F1(+-2) = {T["dev_f1"]:.2f} on every walk',
+                    f'{len(dev_f1) - len(low)} of {len(dev_f1)} at 1.00',
+                    'holds' if not low else 'misses (' + ', '.join(f'{n} {v:.2f}' for n, v in low) + ')'))
+    return out
+
+
+# ------------------------------------------------------------------------------------------------------
+# Plots (of the project's own renders only)
+
+
+def curve_plot(results: dict, name: str, path: Path, rows=('prior', 'offline', 'per_frame')) -> None:
+    """Truth and fitted angles of one side over the person frames of a rendered sequence (cv2 only)."""
     import cv2
 
-    cap = cv2.VideoCapture(str(bkgrd))
-    frames = []
-    while True:
-        ok, f = cap.read()
-        if not ok:
-            break
-        frames.append(f.astype(np.float32))
-    bg = np.median(np.stack(frames), axis=0)
-    cap = cv2.VideoCapture(str(path))
-    masks, images = [], []
-    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (3, 3))
-    while True:
-        ok, f = cap.read()
-        if not ok:
-            break
-        images.append(f)
-        d = np.abs(f.astype(np.float32) - bg).max(axis=2)
-        m = (d > 30).astype(np.uint8)
-        m = cv2.morphologyEx(m, cv2.MORPH_OPEN, kernel)
-        m = cv2.morphologyEx(m, cv2.MORPH_CLOSE, kernel, iterations=2)
-        n, lab, stats, _ = cv2.connectedComponentsWithStats(m)
-        if n > 1:
-            k = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
-            m = lab == k
-        else:
-            m = m > 0
-        masks.append(m)
-    return masks, images
-
-
-def feet_width_key_frames(masks, min_gap: int = 6):
-    """Stand-in key-frame detector: local maxima of the width of the lowest 10 % of the silhouette."""
-    w = []
-    for m in masks:
-        rows = np.flatnonzero(m.any(axis=1))
-        if rows.size < 20 or m.sum() < 300:
-            w.append(np.nan)
+    gt = fit_score.load_ground_truth(Path(results[name]['prep']['folder']) / 'gt.json')
+    truth = gt.angles[gt.person_frames]
+    colours = {'truth': (0, 0, 0), 'prior': (200, 80, 200), 'offline': (40, 160, 40), 'live': (200, 140, 0),
+               'per_frame': (0, 140, 255)}
+    panels = []
+    W, H, pad = 520, 170, 34
+    for j, joint in enumerate(fit_score.JOINTS):
+        k = 2 * j + 1  # the right side
+        series = {'truth': truth[:, k]}
+        for r in rows:
+            s = results[name]['rows'].get(r)
+            if s is None or 'angles' not in s:
+                continue
+            a = fit_score.swap_sides(s['angles']) if s['swapped'] else s['angles']
+            series[r] = a[:, k]
+        allv = np.degrees(np.concatenate([v[np.isfinite(v)] for v in series.values()]))
+        if allv.size == 0:
             continue
-        y0, y1 = rows[0], rows[-1]
-        low = m[y1 - max(2, (y1 - y0) // 10):y1 + 1]
-        cols = np.flatnonzero(low.any(axis=0))
-        w.append(cols[-1] - cols[0] if cols.size else np.nan)
-    w = np.array(w, float)
-    ws = np.convolve(np.nan_to_num(w), np.ones(3) / 3, mode='same')
-    ks = []
-    for i in range(2, len(w) - 2):
-        if np.isnan(w[i - 2:i + 3]).any():
+        lo, hi = float(allv.min()) - 3, float(allv.max()) + 3
+        img = np.full((H, W, 3), 255, np.uint8)
+        n = len(truth)
+
+        def px(i, v, lo=lo, hi=hi, n=n):
+            return int(pad + (W - pad - 8) * i / max(n - 1, 1)), int(8 + (H - 30) * (hi - v) / (hi - lo))
+
+        for g in range(int(math.ceil(lo / 20) * 20), int(hi) + 1, 20):
+            y = px(0, g)[1]
+            cv2.line(img, (pad, y), (W - 8, y), (225, 225, 225), 1)
+            cv2.putText(img, f'{g}', (2, y + 4), cv2.FONT_HERSHEY_SIMPLEX, 0.35, (90, 90, 90), 1, cv2.LINE_AA)
+        for label, v in series.items():
+            pts = [px(i, math.degrees(x)) for i, x in enumerate(v) if math.isfinite(x)]
+            if len(pts) > 1:
+                cv2.polylines(img, [np.array(pts, np.int32)], False, colours.get(label, (0, 0, 255)),
+                              2 if label == 'truth' else 1, cv2.LINE_AA)
+        cv2.putText(img, f'r {joint} (deg) over the person frames', (pad, H - 8), cv2.FONT_HERSHEY_SIMPLEX, 0.4,
+                    (0, 0, 0), 1, cv2.LINE_AA)
+        panels.append(img)
+    if not panels:
+        return
+    grid = np.vstack([np.hstack(panels[i:i + 2]) if len(panels[i:i + 2]) == 2 else
+                      np.hstack([panels[i], np.full_like(panels[i], 255)]) for i in range(0, len(panels), 2)])
+    legend = np.full((24, grid.shape[1], 3), 255, np.uint8)
+    x = 8
+    for label in ['truth', *rows]:
+        cv2.line(legend, (x, 12), (x + 24, 12), colours.get(label, (0, 0, 255)), 2)
+        text = 'truth' if label == 'truth' else LABELS[label]
+        cv2.putText(legend, text, (x + 30, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.42, (0, 0, 0), 1, cv2.LINE_AA)
+        x += 40 + 9 * len(text)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    cv2.imwrite(str(path), np.vstack([legend, grid]))
+
+
+def overlay_plot(results: dict, name: str, path: Path, rows=('prior', 'offline'), n: int = 5) -> None:
+    """Model outlines of ``rows`` over ``n`` frames of a rendered sequence (our own render)."""
+    import cv2
+    from rclpy.serialization import deserialize_message
+
+    from gait_bringup.bagio import read_raw, ros_message_class
+    from gait_common import names
+    from gait_common.msgconv import mask_msg_to_bool
+
+    folder = Path(results[name]['prep']['folder'])
+    gt = fit_score.load_ground_truth(folder / 'gt.json')
+    person = list(gt.person_frames)
+    frames = [person[int(round(x))] for x in np.linspace(len(person) * 0.3, len(person) - 1, n)]
+    colours = {'prior': (200, 80, 200), 'offline': (40, 200, 40), 'live': (200, 140, 0), 'per_frame': (0, 140, 255)}
+    outlines: dict[str, dict[int, np.ndarray]] = {}
+    for r in rows:
+        res = results[name]['rows'].get(r)
+        if res is None:
             continue
-        if ws[i] == ws[max(0, i - min_gap // 2):i + min_gap // 2 + 1].max() and (not ks or i - ks[-1] >= min_gap):
-            ks.append(i)
-    return ks
-
-
-def run_casia(casia_dir: Path, *, lag: int, rows=ROWS, quick: bool = False, log=print,
-              overlay_dir: Path | None = None) -> dict:
-    """Fit subject 001's normal walks; ``{'walks': [...]}`` or ``{'skipped': reason}``."""
-    d = Path(casia_dir)
-    bk = d / '001-bkgrd-090.avi'
-    if not bk.exists():
-        return {'skipped': f'{bk} not found'}
-    vids = sorted(d.glob('001-nm-0*-090.avi'))[:1 if quick else None]
-    if not vids:
-        return {'skipped': f'no 001-nm-0*-090.avi in {d}'}
-    log('== CASIA-B 001, 90 deg: masks by background subtraction, stand-in key frames, no footprints')
-    walks = []
-    for vid in vids:
-        masks, images = casia_masks(vid, bk)
-        kfs = feet_width_key_frames(masks)
-        stamps = [int(i * 40e6) for i in range(len(masks))]
-        inputs = []
-        for n, m in enumerate(masks):
-            kk = tuple(_fitting.KeyFrameInfo(k, stamps[k]) for k in kfs if k <= n - lag)[-8:]
-            # the key-frame stage reports the half period once it has seen two valleys
-            hp = (kk[-1].stamp_ns - kk[0].stamp_ns) * 1e-9 / (len(kk) - 1) if len(kk) >= 2 else None
-            inputs.append(_fitting.FitInput(n, stamps[n], m, _fitting.CycleInfo(kk, (), hp)))
-        w = {'name': vid.stem, 'frames': len(masks), 'key_frames': kfs, 'rows': {}}
-        for name, kw in rows:
-            fitter = _fitting.GaitFitter(_fitting.FitterConfig(**dict(dict(min_person_px=300), **kw)))
-            res, cpu, worst = run_timed(fitter, inputs)
-            ok = [x for x in res if x.fitted]
-            ious = {x.frame_index: rqi(x.model_mask, masks[x.frame_index]) for x in ok}
-            w['rows'][name] = {'iou': float(np.mean(list(ious.values()))) if ious else math.nan, 'ious': ious,
-                               'fitted': len(ok), 'frames': len(masks), 'cpu_ms': 1e3 * cpu / len(masks),
-                               'worst_step_ms': 1e3 * worst, 'height_m': float(fitter.person_height_m),
-                               'factors': _factors(fitter),
-                               'masks': {x.frame_index: x.model_mask for x in ok}}
-            r = w['rows'][name]
-            log(f'  {vid.stem} {name:10s} fitted {len(ok)}/{len(masks)}  mean IoU {r["iou"]:.3f}  cpu '
-                f'{r["cpu_ms"]:.1f} ms/frame (worst step {r["worst_step_ms"]:.0f} ms)  height {r["height_m"]:.2f} m  '
-                f'factors {np.round(r["factors"], 2)}')
-        if overlay_dir is not None and vid == vids[0]:
-            fr = overlay_frames(w, 5)
-            if fr:
-                pseudo = Sequence(vid.stem, 'casia', '', None, None, masks)  # type: ignore[arg-type]
-                overlay_strip(pseudo, w, fr, overlay_dir / f'fitting_casia_{vid.stem}.png',
-                              images=[images[i] for i in fr])
-        for r in w['rows'].values():
-            r.pop('masks')
-        walks.append(w)
-    return {'walks': walks}
+        statuses = {}
+        masks = {}
+        for topic, t, _, raw in read_raw(res['out_bag'], topics=['/' + names.TOPIC_STATUS, '/' + names.TOPIC_MODEL_MASK]):
+            msg = deserialize_message(raw, ros_message_class(t))
+            stamp = int(msg.header.stamp.sec) * 10 ** 9 + int(msg.header.stamp.nanosec)
+            if topic.lstrip('/') == names.TOPIC_STATUS:
+                statuses[stamp] = int(msg.frame_index)
+            else:
+                masks[stamp] = msg
+        outlines[r] = {statuses[s]: mask_msg_to_bool(m) for s, m in masks.items()
+                       if s in statuses and statuses[s] in frames}
+    tiles = []
+    sil = {i: cv2.imread(str(folder / 'masks' / f'{i:05d}.png'), cv2.IMREAD_GRAYSCALE) > 127 for i in frames}
+    rows_any = np.flatnonzero(np.any([m.any(axis=1) for m in sil.values()], axis=0))
+    for i in frames:
+        img = cv2.imread(str(folder / 'frames' / f'{i:05d}.jpg'))
+        m = sil[i]
+        for r, by_frame in outlines.items():
+            mm = by_frame.get(i)
+            if mm is not None:
+                cs, _ = cv2.findContours(mm.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+                cv2.drawContours(img, cs, -1, colours.get(r, (0, 0, 255)), 1)
+        xs = np.nonzero(m)[1]
+        cx, y0, y1 = int(xs.mean()), max(0, rows_any[0] - 15), min(img.shape[0], rows_any[-1] + 15)
+        half = (y1 - y0) // 3
+        x0 = int(np.clip(cx - half, 0, img.shape[1] - 2 * half))
+        tiles.append(img[y0:y1, x0:x0 + 2 * half])
+    strip = np.hstack([cv2.copyMakeBorder(t, 0, 0, 0, 2, cv2.BORDER_CONSTANT, value=(255, 255, 255)) for t in tiles])
+    legend = np.full((26, strip.shape[1], 3), 255, np.uint8)
+    x = 8
+    for r in outlines:
+        cv2.line(legend, (x, 13), (x + 24, 13), colours.get(r, (0, 0, 255)), 2)
+        cv2.putText(legend, LABELS[r], (x + 30, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 1, cv2.LINE_AA)
+        x += 50 + 11 * len(LABELS[r])
+    path.parent.mkdir(parents=True, exist_ok=True)
+    cv2.imwrite(str(path), np.vstack([legend, strip]))
 
 
 # ------------------------------------------------------------------------------------------------------
 # Report
 
 
-def _git(*args: str) -> str:
-    return sysinfo.git(ROOT, *args)
-
-
 def machine_info() -> dict:
     import cv2
 
-    cpu = sysinfo.cpu_model() or platform.processor() or 'unknown'
-    load = sysinfo.loadavg()
-    commit = _git('rev-parse', '--short=12', 'HEAD') or 'unknown'
-    dirty = [ln.split(maxsplit=1)[-1] for ln in _git('status', '--porcelain', '--untracked-files=no', '--',
-                                                     'src/gait_fitter/gait_fitter', 'src/gait_common').splitlines()]
-    return {'date': time.strftime('%Y-%m-%d %H:%M:%S %Z'), 'cpu': cpu, 'cores': os.cpu_count(),
-            'platform': platform.platform(), 'python': platform.python_version(), 'numpy': np.__version__,
-            'cv2': cv2.__version__, 'commit': commit, 'dirty': dirty, 'loadavg': load}
+    commit = sysinfo.git(ROOT, 'rev-parse', '--short=12', 'HEAD') or 'unknown'
+    dirty = [ln.split(maxsplit=1)[-1] for ln in sysinfo.git(
+        ROOT, 'status', '--porcelain', '--untracked-files=no', '--', 'src').splitlines()]
+    return {'date': time.strftime('%Y-%m-%d %H:%M:%S %Z'), 'cpu': sysinfo.cpu_model() or platform.processor(),
+            'cores': os.cpu_count(), 'platform': platform.platform(), 'python': platform.python_version(),
+            'numpy': np.__version__, 'cv2': cv2.__version__, 'commit': commit, 'dirty': dirty,
+            'loadavg': sysinfo.loadavg()}
 
 
-def _f(v: float, fmt: str = '.1f') -> str:
-    return 'n/a' if v is None or (isinstance(v, float) and math.isnan(v)) else format(v, fmt)
+def _factor_text(r: dict) -> str:
+    f = r.get('factors') or {}
+    if not f or not math.isfinite(f.get('knee_scale', {}).get('median', math.nan)):
+        return '-'
+
+    def one(key, spec='.2f'):
+        v = f.get(key)
+        if v is None:
+            return None
+        s = format(v['median'], spec)
+        return s + (f' ({format(v["min"], spec)}..{format(v["max"], spec)})' if v['max'] - v['min'] > 0.005 else '')
+
+    parts = [f'kappa {one("kappa")}', f'knee {one("knee_scale")}', f'shoulder {one("shoulder_scale")}',
+             f'elbow {one("elbow_scale")}']
+    parts += [f'{k[:-len("_offset_deg")].replace("_", " ")} offset {one(k, "+.1f")} deg' for k in f
+              if k.endswith('_offset_deg')]
+    parts += [f'{k[:-len("_scale")]} {one(k)}' for k in f
+              if k.endswith('_scale') and k not in ('knee_scale', 'shoulder_scale', 'elbow_scale')]
+    if 'person_height_m' in f:
+        parts.append(f'height {one("person_height_m")} m')
+    return ', '.join(parts)
 
 
-def write_markdown(report: dict, path: Path, *, machine: dict, command: str, args_text: str,
-                   overlays: list[tuple[str, str]], casia: dict | None, skipped: list[str], wall_s: float) -> str:
-    L = ['# Fitting benchmark', '',
-         'Written by `make bench-fitting` (`python -m gait_eval.bench_fitting`; the method is in its docstring).',
-         'Issue #4 item 8: joint-angle RMSE, IoU and CPU per frame of key-frame tuning, per-frame mode and the',
-         'untuned normative prior, side by side on the same sequences in one run. Figures are of one run on a',
-         'shared machine; nothing here is asserted by a test.', '',
-         f'- Command: `{command}` ({args_text})',
-         f'- Commit: `{machine["commit"]}`' + (f', with uncommitted changes in {", ".join(f"`{d}`" for d in machine["dirty"])}'
-                                               if machine['dirty'] else ' (fitter sources clean)'),
-         f'- Machine: {machine["cpu"]}, {machine["cores"]} cores, {machine["platform"]}; Python {machine["python"]}, '
-         f'numpy {machine["numpy"]}, OpenCV {machine["cv2"]}',
-         f'- Date: {machine["date"]}; load average at the start {machine["loadavg"]}, at the end '
-         f'{machine.get("loadavg_end", "n/a")}; wall time {wall_s:.0f} s', '']
+def _angle_tables(results: dict, names: list[str], rows: tuple[str, ...], *, mean: bool) -> list[str]:
+    L = []
+    cols = [r for r in rows if any(r in results[n]['rows'] for n in names)]
+    for key, title in (('hip_knee', 'hip+knee RMSE (deg)'), ('shoulder_elbow', 'shoulder+elbow RMSE (deg)'),
+                       ('iou', 'model IoU'), ('f1', 'key-frame F1 (+-2)')):
+        use = [c for c in cols if c != 'prior_true' or key in ('hip_knee', 'shoulder_elbow')]
+        L += [f'**{title}**', '', '| sequence | ' + ' | '.join(LABELS[c] for c in use) + ' |',
+              '|---|' + '---|' * len(use)]
+        for n in names:
+            cells = []
+            for c in use:
+                r = results[n]['rows'].get(c)
+                if r is None:
+                    cells.append('')
+                elif key == 'f1':
+                    cells.append(_f(r['key_frames']['f1'], '.2f'))
+                else:
+                    cells.append(_f(r.get(key), '.3f' if key == 'iou' else '.1f'))
+            L.append(f'| {n} | ' + ' | '.join(cells) + ' |')
+        if mean and len(names) > 1:
+            m = group_means(results, names, tuple(use))
+            L.append('| **mean** | ' + ' | '.join(
+                f'**{_f(m[c]["f1" if key == "f1" else key], ".3f" if key == "iou" else (".2f" if key == "f1" else ".1f"))}**'
+                if c in m else '' for c in use) + ' |')
+        L.append('')
+    return L
+
+
+def _detail_table(results: dict, names: list[str], rows: tuple[str, ...]) -> list[str]:
+    L = ['| sequence | row | hip | knee | shoulder | elbow | IoU | fitted | key frames found (true) | footprints '
+         'found/true | factors (median over the fitted frames, range) | CPU ms/frame (fitter) |',
+         '|---|---|---|---|---|---|---|---|---|---|---|---|']
+    for n in names:
+        for row in rows:
+            r = results[n]['rows'].get(row)
+            if r is None:
+                continue
+            rm = r.get('rmse', {})
+            kf = r.get('key_frames')
+            fp = r.get('footprints', {})
+            cpu = r.get('cpu_ms')
+            L.append(f'| {n} | {LABELS[row]}{" (l/r swapped)" if r.get("swapped") else ""} | '
+                     + ' | '.join(_f(rm.get(j, math.nan)) for j in fit_score.JOINTS)
+                     + f' | {_f(r.get("iou", math.nan), ".3f")} | {r.get("fitted", "")}/{r.get("frames", "")} | '
+                     + (f'{kf["found"]} ({kf["truth"]})' if kf else '') + ' | '
+                     + (f'{fp["found"]}/{fp["truth"]}' if 'found' in fp else '') + f' | {_factor_text(r)} | '
+                     + (f'{_f(cpu["total"])} ({_f(cpu["fitter"])})' if cpu else '-') + ' |')
+    L.append('')
+    return L
+
+
+def _cpu_table(results: dict, groups: dict[str, list[str]], rows: tuple[str, ...]) -> list[str]:
+    proc = [r for r in rows if r in PROCESS_ROWS]
+    L = ['| sequences | ' + ' | '.join(f'{LABELS[r]}: total (fitter)' for r in proc) + ' |', '|---|' + '---|' * len(proc)]
+    for g, names in groups.items():
+        if not names:
+            continue
+        cells = []
+        for r in proc:
+            tot = _mean([results[n]['rows'][r]['cpu_ms']['total'] for n in names if r in results[n]['rows']])
+            fit = _mean([results[n]['rows'][r]['cpu_ms']['fitter'] for n in names if r in results[n]['rows']])
+            cells.append(f'{_f(tot)} ({_f(fit)})')
+        L.append(f'| {g} ({len(names)}) | ' + ' | '.join(cells) + ' |')
+    L.append('')
+    return L
+
+
+def _labelled_table(results: dict, names: list[str], rows: tuple[str, ...]) -> list[str]:
+    proc = [r for r in rows if r in PROCESS_ROWS]
+    L = ['| walk | key frames found (labels) | F1 +-1 | F1 +-2 | footprints | '
+         + ' | '.join(f'IoU {LABELS[r]}' for r in proc) + ' |', '|---|---|---|---|---|' + '---|' * len(proc)]
+    for n in names:
+        rs = results[n]['rows']
+        ref = rs.get('offline') or next(iter(rs.values()))
+        kf = ref['key_frames']
+        L.append(f'| {n} | {kf["found"]} ({kf["truth"]}) | {_f(ref["key_frames_1"]["f1"], ".2f")} | '
+                 f'{_f(ref["key_frames_2"]["f1"], ".2f")} | {ref["footprints"]["published"]} | '
+                 + ' | '.join(f'{_f(rs[r]["iou"], ".3f")} ({_f(rs[r]["iou_fitted_all"], ".3f")})' if r in rs else ''
+                              for r in proc) + ' |')
+    if len(names) > 1:
+        L.append('| **mean** | | | | | ' + ' | '.join(
+            f'**{_f(_mean([results[n]["rows"][r]["iou"] for n in names if r in results[n]["rows"]]), ".3f")}** '
+            f'({_f(_mean([results[n]["rows"][r]["iou_fitted_all"] for n in names if r in results[n]["rows"]]), ".3f")})'
+            for r in proc) + ' |')
+    L.append('')
+    return L
+
+
+SOURCES = [
+    ('mocap_renders / mocap-cmu-0201', 'CMU Graphics Lab Motion Capture Database, subject 02 trial 01, rendered by a '
+     'renderer that is not the project\'s', 'free for research and commercial use, credit the CMU Graphics Lab'),
+    ('mocap_renders / mocap-bandai-*', 'Bandai-Namco-Research-Motiondataset (Kobayashi et al. 2023)', 'CC BY-NC 4.0'),
+    ('mocap_renders / mocap-gaitkit-stroke', 'Van Criekinge et al., Sci Data 2023 (gaitkit 1.5.0 example data)',
+     'CC BY 4.0'),
+    ('deepmimic_walk', 'xbpeng/DeepMimic motion files (mocap from CMU / SFU), drawn here by gait_sim.capsule_render',
+     'MIT'),
+    ('casia_b_090', 'CASIA Gait Database B (Yu, Tan, Tan, ICPR 2006), subject 001, 90 deg', 'academic research use'),
+    ('davis_lucia', 'DAVIS 2016 (Perazzi et al., CVPR 2016), lucia', 'CC BY-NC 4.0'),
+]
+
+
+def write_markdown(path: Path, results: dict, seqs: list[Sequence], *, rows: tuple[str, ...], machine: dict,
+                   command: str, wall_s: float, skipped: list[str], plots: list[tuple[str, str]], jobs: int) -> str:
+    groups = {g: [s.name for s in seqs if s.group == g and results[s.name]['rows']] for g in GROUP_TITLES}
+    mocap, dev = groups['mocap'], groups['casia'] + groups['davis']
+    M = machine
+    L = ['# Fitting accuracy on independent ground truth', '',
+         'Generated by `make bench-fitting` (`python -m gait_eval.bench_fitting`); do not edit by hand. Figures are '
+         'of one run on a shared machine; nothing here is asserted by a test.', '',
+         f'- Command: `{command}`',
+         f'- Commit: `{M["commit"]}`' + (f' with uncommitted changes in {", ".join(f"`{d}`" for d in M["dirty"])}'
+                                          if M['dirty'] else ' (sources clean)'),
+         f'- Machine: {M["cpu"]}, {M["cores"]} cores, {M["platform"]}; Python {M["python"]}, numpy {M["numpy"]}, '
+         f'OpenCV {M["cv2"]}',
+         f'- Date: {M["date"]}; load average (1, 5, 15 min) at the start {M["loadavg"]}, at the end '
+         f'{M.get("loadavg_end", "n/a")} (the machine is shared: CPU figures are per process, '
+         f'`time.process_time`); {jobs} worker processes; wall time {wall_s:.0f} s', '']
     for s in skipped:
         L.append(f'- **Skipped**: {s}')
     if skipped:
         L.append('')
-    L += ['## How it is measured', '',
-          '- Rows (same inputs for all four): **keyframe** = `FitterConfig()` (the defaults, mode `keyframe`, as the '
-          'live node runs it); **offline** = `FitterConfig(**OFFLINE_OVERRIDES)`, as `process` runs it (whole '
-          'sequence: frames held to the end, factors searched once, key instants refined); '
-          '**per_frame** = `FitterConfig(mode=\'per_frame\')`; **prior** = the untuned normative prior timed by the '
-          'same key frames: `tune_factors=False, tune_width=False, key_frame_time_range_s=0, phase_search=0, '
-          'position_search_m=0` (kappa still from the footprints\' closed chain -- until a key frame\'s leading footprint '
-          'is confirmed, about a quarter cycle later, from the fitter\'s silhouette fallback; no factor search).',
-          '- Inputs: silhouettes rendered by the project\'s body model with the ground-truth poses (320x240 default '
-          'camera, 25 fps); key frames at the nearest whole frame (DeepMimic: its heel strikes), footprints at '
-          'mid-stance, both confirmed 3 frames late (online).',
-          '- RMSE: degrees over the fitted frames, the worse of left and right. Left/right: each sequence and row '
-          'is scored as fitted and with legs and arms swapped, and the better is kept for the whole sequence '
-          '("swapped" counts how often the swapped one won). "Per-frame l/r" is the RMSE when each frame may pick '
-          'its better side (information only; it forgives mid-walk swaps).',
-          '- IoU: RQI of the full-resolution model mask against the silhouette, mean over fitted frames (mean of the '
-          'sequence means). CPU: `time.process_time()` around every `step()` and the final `flush()`, per input '
-          'frame. Ratio: row CPU / keyframe CPU, this run.',
-          '- Oracle prior (no fitter): the normative curves at the ground-truth phase with kappa = factors = 1.', '']
-    L += ['## Targets (keyframe and offline rows)', '', '| target | measured | verdict |', '|---|---|---|']
-    for t, m, v in verdicts(report['summary'], casia):
+    L += ['## Method', '',
+          'Each sequence is a folder of frames and masks, imported with the project\'s own `import` '
+          '(`--masks`, `--camera-info`, `--fps`; CASIA-B with `--background`, the empty-room clip) and run '
+          'through `process` once per row. The output bag is scored with `gait_eval.fit_score` '
+          '(`python -m gait_eval.fit_score OUT_BAG GT_JSON`). Rows:', '',
+          '- **prior, true phase**: the normative curves (every factor 1, offset 0) at the phase given by the true '
+          'key frames, no fitting and no image: the untuned prior with perfect timing;',
+          '- **prior, own phase**: `process --prior-only` (kappa, knee, shoulder, elbow and width factors 1, shoulder '
+          'offset 0; the fitter\'s own key frames, phase, placement and height);',
+          '- **tuned offline**: `process` (the defaults: the whole sequence, factors searched once);',
+          '- **tuned live**: `process --online` (each frame as the live node fits it);',
+          '- **per-frame**: `process --params` with the fitter\'s `mode: per_frame` (a pose search at every frame, '
+          'no motion model).', '',
+          'Scores, over the `person_frames` of each `gt.json` (the figure wholly in the image):', '',
+          '- RMSE (deg) of the sagittal angles in the JointState convention, per joint (left and right pooled), '
+          'hip+knee and shoulder+elbow pooled over their four columns, over the fitted frames. Left/right is decided '
+          'once per sequence and row: the assignment (as fitted, or legs and arms swapped) with the lower summed '
+          'squared error is kept for every frame. `mocap-gaitkit-stroke` has no arm truth (its arms are synthetic).',
+          '- IoU: published model mask against the input mask, mean over the person frames (an unfitted one counts 0).',
+          '- Key frames: F1 with one-to-one matching within +-2 frames; a detection on a `key_frames_dontcare` frame '
+          'counts neither way. Footprints: a true footprint is found when a published one has its mid-stance within '
+          '+-4 frames and its image point within 10 % of the person\'s height.',
+          '- Factors: kappa, every `*_scale` and `*_offset` field of `gait/status` and the height, median over the '
+          'fitted person frames (range when they change: live, and kappa per key frame).',
+          '- CPU: `time.process_time()` of the three stages in `process`, per input frame (total, and the fitter '
+          'alone).', '',
+          'The DeepMimic rows are drawn by `gait_sim.capsule_render`: tapered capsules and a head disc around the '
+          'DeepMimic skeleton (its real root motion, trunk and foot roll), segment lengths rescaled along the '
+          'skeleton\'s own segments (so the angles stay exact), girths of trousers and a jacket or coat, far-side '
+          'limbs darker, a textured wall and tiled floor, Gaussian noise (sigma 2), 640x480, f = 600 px, 30 fps. '
+          'The synthetic row is drawn by the fitter\'s own body and motion model: it only shows that the fitter still '
+          'recovers its own model, never how it fits people.', '']
+    L += ['## Targets', '', 'On every `mocap_renders` sequence, this run:', '', '| target | measured | verdict |',
+          '|---|---|---|']
+    for t, m, v in verdicts(results, mocap, dev):
         L.append(f'| {t} | {m} | {v} |')
-    L += ['', '## Summary (pooled over the sequences of each group)', '',
-          '| group | row | hip | knee | shoulder | elbow | IoU | CPU ms/frame | CPU / keyframe | fitted | swapped |',
-          '|---|---|---|---|---|---|---|---|---|---|---|']
-    for group, g in report['summary'].items():
-        for name, v in g.items():
-            rm = v['rmse']
-            oracle = name == 'oracle prior'
-            L.append(f'| {group} | {name} | {_f(rm["hip"])} | {_f(rm["knee"])} | {_f(rm["shoulder"])} | '
-                     f'{_f(rm["elbow"])} | {_f(v["iou"], ".3f")} | {_f(v["cpu_ms"])} | {_f(v["cpu_ratio"], ".2f")} | '
-                     + ('(no fitting) | |' if oracle else f'{v["fitted"]}/{v["frames"]} | {v["swapped"]}/{v["sequences"]} |'))
-    L += ['', 'RMSE in degrees (max of left/right).', '']
-    L += reading(report['summary'])
-    L += ['## Per sequence', '',
-          '| sequence | row | hip | knee | shoulder | elbow | per-frame l/r hip/knee | IoU | CPU ms/frame '
-          '| worst step ms | CPU / keyframe | fitted | factors knee/shoulder/elbow (shoulder offset) |',
-          '|---|---|---|---|---|---|---|---|---|---|---|---|---|']
-    for e in report['sequences']:
-        ref = e['rows'].get('keyframe')
-        for name, r in e['rows'].items():
-            rm, fw = r['rmse'], r.get('rmse_framewise') or {}
-            fac = _factors_text(r['factors']) if name != 'per_frame' else '-'
-            L.append(f'| {e["name"]} | {name} | {_f(rm["hip"])} | {_f(rm["knee"])} | {_f(rm["shoulder"])} | '
-                     f'{_f(rm["elbow"])}{" (swapped)" if r["swapped"] else ""} | '
-                     f'{_f(fw.get("hip", math.nan))}/{_f(fw.get("knee", math.nan))} | {_f(r["iou"], ".3f")} | '
-                     f'{_f(r["cpu_ms"])} | {_f(r["worst_step_ms"], ".0f")} | '
-                     f'{_f(r["cpu_ms"] / ref["cpu_ms"], ".2f") if ref else "n/a"} | {r["fitted"]}/{r["frames"]} | '
-                     f'{fac} |')
-        o = e['oracle']
-        L.append(f'| {e["name"]} | oracle prior | {_f(o["hip"])} | {_f(o["knee"])} | {_f(o["shoulder"])} | '
-                 f'{_f(o["elbow"])} | | | | | | | |')
-    L += ['', '| sequence | group | frames (touching the border) | what |', '|---|---|---|---|']
-    for e in report['sequences']:
-        L.append(f'| {e["name"]} | {e["group"]} | {e["frames"]} ({e["border_frames"]}) | {e["description"]} |')
-    L.append('')
-    if casia is not None:
-        L += ['## CASIA-B 001 (real silhouettes, IoU only)', '']
-        if casia.get('skipped'):
-            L += [f'Skipped: {casia["skipped"]}.', '']
-        else:
-            L += ['Masks by background subtraction against the empty-room video; key frames from the stand-in '
-                  'feet-width detector; no footprints (so the prior row\'s kappa comes from the silhouette fit). '
-                  'Overlays are written to `out/bench_fitting/` only (the data must not be committed).', '',
-                  '| walk | row | fitted | mean IoU | CPU ms/frame | CPU / keyframe | height m | factors |',
-                  '|---|---|---|---|---|---|---|---|']
-            for w in casia['walks']:
-                ref = w['rows'].get('keyframe')
-                for name, r in w['rows'].items():
-                    fac = _factors_text(r['factors']) if name != 'per_frame' else '-'
-                    L.append(f'| {w["name"]} | {name} | {r["fitted"]}/{r["frames"]} | {_f(r["iou"], ".3f")} | '
-                             f'{_f(r["cpu_ms"])} | {_f(r["cpu_ms"] / ref["cpu_ms"], ".2f") if ref else "n/a"} | '
-                             f'{r["height_m"]:.2f} | {fac} |')
-            for name in casia['walks'][0]['rows']:
-                v = [w['rows'][name]['iou'] for w in casia['walks']]
-                L.append(f'| mean | {name} | | {_f(float(np.mean(v)), ".3f")} | | | | |')
-            L.append('')
-    if overlays:
-        L += ['## Overlays', '',
-              'Model fill (translucent) and outline over the rendered colour frames, one strip per row '
-              '(green keyframe, orange per_frame, pink prior); labels give the frame and its IoU.', '']
-        for title, rel in overlays:
+    L += ['', 'The CASIA-B / DAVIS IoU is reported below against the `process` defaults of this run; '
+          '`docs/keyframes.md` has the same walks\' mean RQI over all fitted frames from its own run.', '']
+    for g, names in groups.items():
+        if not names:
+            continue
+        L += [f'## {GROUP_TITLES[g]}', '']
+        if g in ('casia', 'davis'):
+            L += ['IoU over the labelled frames where the person is wholly in view (an unfitted one counts 0); in '
+                  'brackets over every fitted frame. Key frames do not depend on the fitter row.', '']
+            L += _labelled_table(results, names, rows)
+            continue
+        descr = {s.name: s.what for s in seqs}
+        L += ['| sequence | what |', '|---|---|'] + [f'| {n} | {descr[n]} |' for n in names] + ['']
+        L += _angle_tables(results, names, rows, mean=True)
+        L += ['Per joint, factors and CPU:', ''] + _detail_table(results, names, rows)
+    L += ['## CPU per frame (ms, mean over the sequences)', '']
+    L += _cpu_table(results, {GROUP_TITLES[g].split(' (')[0]: n for g, n in groups.items()}, rows)
+    if plots:
+        L += ['## Plots (the project\'s own renders only)', '']
+        for title, rel in plots:
             L += [f'{title}:', '', f'![{title}]({rel})', '']
+    L += ['## Data sources and licences', '',
+          'None of the data is in the repository: it is read from `../shared/data` (or `--data` / `$GAIT_DATA`); '
+          'imported bags and outputs go to `out/bench_fitting/` and are deleted unless `--keep` is given. The plots '
+          'show only the project\'s own renders.', '',
+          '| data | origin | licence |', '|---|---|---|'] + [f'| {a} | {b} | {c} |' for a, b, c in SOURCES] + ['']
     text = '\n'.join(L)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(text)
     return text
 
 
-# ------------------------------------------------------------------------------------------------------
-
-
-def parse_variant(v: str) -> tuple[str, dict]:
-    """``'name:field=value;field=value'`` -> (name, FitterConfig overrides)."""
-    name, _, kv = v.partition(':')
-    kw = {}
-    for item in filter(None, kv.split(';')):
-        k, _, val = item.partition('=')
-        kw[k.strip()] = ast.literal_eval(val.strip())
-    return name, kw
-
-
-def load_fitting(path: str):
-    """A fitting module from a file (e.g. an older fitting.py: ``git show HEAD~1:.../fitting.py > /tmp/f.py``)."""
-    import importlib.util
-
-    spec = importlib.util.spec_from_file_location('fitting_compare', path)
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules['fitting_compare'] = mod
-    spec.loader.exec_module(mod)
-    return mod
+def headline(results: dict, names: list[str], rows: tuple[str, ...]) -> list[str]:
+    """The console headline: hip+knee / shoulder+elbow per sequence and row, and the mean."""
+    use = [r for r in rows if any(r in results[n]['rows'] for n in names)]
+    lines = [f'{"sequence":24s} ' + ' '.join(f'{LABELS[r]:>18s}' for r in use)]
+    for n in names:
+        cells = []
+        for r in use:
+            x = results[n]['rows'].get(r)
+            cells.append(f'{_f(x["hip_knee"]):>8s} / {_f(x["shoulder_elbow"]):>6s}  ' if x else ' ' * 18)
+        lines.append(f'{n:24s} ' + ' '.join(f'{c:>18s}' for c in cells))
+    m = group_means(results, names, tuple(use))
+    lines.append(f'{"mean":24s} ' + ' '.join(f'{_f(m[r]["hip_knee"]):>8s} / {_f(m[r]["shoulder_elbow"]):>6s}  '
+                                              for r in use))
+    return lines
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument('--quick', action='store_true',
-                    help='smoke run: 40 frames, one DeepMimic and one synthetic walk, one CASIA walk; writes to '
-                         'out/bench_fitting/ unless --out is given')
-    ap.add_argument('--frames', type=int, default=None, help='frames per rendered sequence (default 80, quick 40)')
-    ap.add_argument('--width', type=int, default=320)
-    ap.add_argument('--height', type=int, default=240)
-    ap.add_argument('--lag', type=int, default=3, help='key frames / footprints are confirmed this many frames late')
-    ap.add_argument('--data', default=None, help='real walking data, read only (default: $GAIT_DATA, else ../shared/data)')
-    ap.add_argument('--deepmimic', default=None, help="DeepMimic walk folder (default DATA/deepmimic_walk; '' = skip)")
-    ap.add_argument('--casia', default=None, help="CASIA-B 090 folder (default DATA/casia_b_090; '' = skip)")
-    ap.add_argument('--no-synthetic', dest='synthetic', action='store_false')
-    ap.add_argument('--only', default='', help='run only the sequences whose name contains this')
-    ap.add_argument('--out', default=None, help='report folder (default docs/, quick: out/bench_fitting/)')
-    ap.add_argument('--compare', default='', help="also run keyframe mode of this fitting.py (row 'keyframe[compare]')")
-    ap.add_argument('--variant', action='append', default=[],
-                    help="extra row 'name:field=value;field=value' (FitterConfig overrides, repeatable)")
+                    help='only the mocap_renders sequences, without the per-frame row; writes out/bench_fitting/')
+    ap.add_argument('--only', default='', help='comma-separated parts of sequence names to run (e.g. cmu,dm-walk)')
+    ap.add_argument('--rows', default=','.join(ROWS), help=f'comma-separated rows (default {",".join(ROWS)})')
+    ap.add_argument('--jobs', type=int, default=2, help='worker processes for independent runs (default 2)')
+    ap.add_argument('--data', default=None, help='walking data, read only (default: $GAIT_DATA, else ../shared/data)')
+    ap.add_argument('--out', default=None, help='report folder (default docs/; --quick or --only: out/bench_fitting/)')
+    ap.add_argument('--keep', action='store_true', help='keep the imported bags and outputs in out/bench_fitting/work')
     args = ap.parse_args(argv)
-    data = data_root(args.data)
-    if args.deepmimic is None:
-        args.deepmimic = str(data / 'deepmimic_walk')
-    if args.casia is None:
-        args.casia = str(data / 'casia_b_090')
     t_wall = time.time()
-    frames = args.frames or (40 if args.quick else 80)
-    out = Path(args.out) if args.out else (ROOT / 'out' / 'bench_fitting' if args.quick else ROOT / 'docs')
-    side_dir = ROOT / 'out' / 'bench_fitting'
-    machine = machine_info()
-    cam = CameraModel.default(args.width, args.height)
-    rows = list(ROWS)
-    mods = {}
-    if args.compare:
-        rows.append(('keyframe[compare]', {}))
-        mods['keyframe[compare]'] = load_fitting(args.compare)
-    rows += [parse_variant(v) for v in args.variant]
-    print(f'== fitting benchmark: {args.width}x{args.height} at {FPS:g} fps, {frames} frames per sequence, lag '
-          f'{args.lag}; commit {machine["commit"]}; RMSE [deg] = max of l/r')
-    seqs, skipped = [], []
-    if args.deepmimic:
-        dm, why = deepmimic_sequences(Path(args.deepmimic), cam, frames, args.quick)
-        if why:
-            skipped.append(f'DeepMimic sequences: {why}')
-            print(f'== DeepMimic: skipped ({why})')
-        seqs += dm
-    else:
-        skipped.append('DeepMimic sequences: --deepmimic not given')
-    if args.synthetic:
-        seqs += synthetic_sequences(cam, frames, args.quick)
+    rows = tuple(r for r in args.rows.split(',') if r)
+    bad = [r for r in rows if r not in ROWS]
+    if bad:
+        print(f'bench_fitting: unknown rows {bad}; choose from {ROWS}', file=sys.stderr)
+        return 2
+    if args.quick:
+        rows = tuple(r for r in rows if r != 'per_frame')
+    data = data_root(args.data)
+    seqs, skipped = find_sequences(data)
+    if args.quick:
+        seqs = [s for s in seqs if s.group == 'mocap']
     if args.only:
-        seqs = [s for s in seqs if args.only in s.name]
+        keys = [k for k in args.only.split(',') if k]
+        seqs = [s for s in seqs if any(k in s.name for k in keys)]
     if not seqs:
-        print('no sequences to run')
+        print(f'bench_fitting: no sequence to run under {data}', file=sys.stderr)
         return 1
-    report = run_benchmark(seqs, rows=rows, lag=args.lag, extra_mods=mods)
-    casia = None
-    if args.casia:
-        casia = run_casia(Path(args.casia), lag=args.lag, rows=rows[:3], quick=args.quick, overlay_dir=side_dir)
-        if casia.get('skipped'):
-            print(f'== CASIA: skipped ({casia["skipped"]})')
-    # Overlays: the first DeepMimic and the first synthetic sequence.
+    partial = args.quick or bool(args.only)
+    out = Path(args.out) if args.out else (ROOT / 'out' / 'bench_fitting' if partial else ROOT / 'docs')
+    work = ROOT / 'out' / 'bench_fitting' / 'work'
+    if work.exists():
+        shutil.rmtree(work)
+    work.mkdir(parents=True)
+    machine = machine_info()
+    print(f'== fitting benchmark: {len(seqs)} sequences x rows {", ".join(rows)}; {args.jobs} workers; commit '
+          f'{machine["commit"]}; load {machine["loadavg"]}')
+    for s in skipped:
+        print(f'== skipped: {s}')
+    results = run_all(seqs, rows=rows, work=work, jobs=args.jobs)
+    plots = []
     img_dir = out / 'bench'
-    overlays = []
-    for group in ('deepmimic', 'synthetic'):
-        k = next((i for i, s in enumerate(seqs) if s.group == group), None)
-        if k is None:
-            continue
-        seq, entry = seqs[k], report['sequences'][k]
-        fr = overlay_frames(entry, 5)
-        if fr:
-            p = img_dir / f'fitting_{seq.name}.png'
-            overlay_strip(seq, entry, fr, p, rows=[n for n, _ in ROWS])
-            overlays.append((f'{seq.name} ({seq.description})', os.path.relpath(p, out)))
-            print(f'overlay: {p}')
-    print('== summary (pooled; RMSE deg max of l/r)')
-    for group, g in report['summary'].items():
-        for name, v in g.items():
-            rm = v['rmse']
-            if name == 'oracle prior':
-                print(f'  {group:9s} {name:14s} hip {rm["hip"]:4.1f} knee {rm["knee"]:4.1f} shoulder '
-                      f'{rm["shoulder"]:4.1f} elbow {rm["elbow"]:4.1f}  (no fitting)')
-                continue
-            print(f'  {group:9s} {name:14s} hip {rm["hip"]:4.1f} knee {rm["knee"]:4.1f} shoulder {rm["shoulder"]:4.1f} '
-                  f'elbow {rm["elbow"]:4.1f}  IoU {v["iou"]:.3f}  cpu {v["cpu_ms"]:6.1f} ms/frame  x{v["cpu_ratio"]:.2f} '
-                  f'keyframe  fitted {v["fitted"]}/{v["frames"]}')
-    print('== targets (keyframe row)')
-    for t, m, v in verdicts(report['summary'], casia):
-        print(f'  {t}: {m} -> {v}')
-    machine['loadavg_end'] = machine_info()['loadavg']
-    cmd = 'make bench-fitting' if not argv and len(sys.argv) == 1 else \
+    own = [s.name for s in seqs if s.group == 'deepmimic' and results[s.name]['rows']]
+    if own:
+        p = img_dir / f'fitting_curves_{own[0]}.png'
+        curve_plot(results, own[0], p, rows=tuple(r for r in ('prior', 'offline', 'per_frame') if r in rows))
+        plots.append((f'{own[0]}: truth and fitted angles (right side)', os.path.relpath(p, out)))
+        p = img_dir / f'fitting_overlay_{own[0]}.png'
+        overlay_plot(results, own[0], p, rows=tuple(r for r in ('prior', 'offline') if r in rows))
+        plots.append((f'{own[0]}: model outlines over the capsule render', os.path.relpath(p, out)))
+    machine['loadavg_end'] = sysinfo.loadavg()
+    cmd = 'make bench-fitting' if argv is None and len(sys.argv) == 1 else \
         'python -m gait_eval.bench_fitting ' + ' '.join(argv if argv is not None else sys.argv[1:])
-    args_text = (f'{frames} frames per sequence, {args.width}x{args.height}, lag {args.lag}'
-                 + (', quick' if args.quick else ''))
     md = out / 'fitting.md'
-    write_markdown(report, md, machine=machine, command=cmd, args_text=args_text, overlays=overlays, casia=casia,
-                   skipped=skipped + ([f'CASIA-B: {casia["skipped"]}'] if casia and casia.get('skipped') else []),
-                   wall_s=time.time() - t_wall)
+    write_markdown(md, results, seqs, rows=rows, machine=machine, command=cmd, wall_s=time.time() - t_wall,
+                   skipped=skipped, plots=plots, jobs=args.jobs)
+    mocap = [s.name for s in seqs if s.group == 'mocap']
+    if mocap:
+        print('== mocap_renders: hip+knee / shoulder+elbow RMSE (deg)')
+        for line in headline(results, mocap, rows):
+            print('  ' + line)
+    print('== targets')
+    dev = [s.name for s in seqs if s.group in ('casia', 'davis')]
+    for t, m, v in verdicts(results, mocap, dev):
+        print(f'  {t}: {m} -> {v}')
+    if not args.keep:
+        shutil.rmtree(work, ignore_errors=True)
     print(f'wrote {md} ({time.time() - t_wall:.0f} s wall)')
     return 0
 

@@ -1,97 +1,115 @@
-"""The fitting benchmark's core (gait_eval.bench_fitting) on a tiny synthetic walk: scoring, report, skips."""
+"""The fitting benchmark (gait_eval.bench_fitting): sequences found, rows run through import + process, verdicts."""
 
 import math
 
-import cv2
-import numpy as np
 import pytest
 
-from gait_common.camera import CameraModel
 from gait_eval import bench_fitting as bf
 
-DEG = math.pi / 180
-N_FRAMES = 40
+
+def _row(hk, se, iou=0.8, f1=1.0):
+    return {'hip_knee': hk, 'shoulder_elbow': se, 'iou': iou, 'key_frames': {'f1': f1},
+            'rmse': dict.fromkeys(('hip', 'knee', 'shoulder', 'elbow'), hk), 'cpu_ms': {'total': 10.0}}
+
+
+def _results(**seqs):
+    return {n: {'rows': {r: _row(*v) for r, v in rows.items()}} for n, rows in seqs.items()}
+
+
+def _verdict(results, start, mocap=None, dev=()):
+    vs = bf.verdicts(results, mocap or list(results), list(dev))
+    return next(v for t, _, v in vs if t.startswith(start))
+
+
+def test_tuned_against_the_prior_within_the_tolerance():
+    res = _results(a={'prior': (6.0, 9.0), 'offline': (6.15, 8.0), 'live': (6.3, 8.0)},
+                   b={'prior': (6.0, 9.0), 'offline': (5.0, 8.5), 'live': (5.0, 8.5)})
+    # offline: +0.15 on a (within 0.2) and better on the mean -> holds; live: +0.3 on a -> misses.
+    assert _verdict(res, 'tuned offline never worse than the prior with its own phase by > 0.2 deg, hip+knee') == 'holds'
+    assert _verdict(res, 'tuned live never worse than the prior with its own phase by > 0.2 deg, hip+knee') \
+        .startswith('misses (worse on a')
+    # Within 0.2 everywhere but not better on the mean -> misses.
+    res = _results(a={'prior': (6.0, 9.0), 'offline': (6.1, 9.1), 'live': (6.1, 9.1)})
+    assert _verdict(res, 'tuned offline never worse than the prior with its own phase by > 0.2 deg, shoulder') \
+        == 'misses (not better on the mean)'
+
+
+def test_absolute_targets_mean_and_each():
+    res = _results(a={'prior': (9, 9), 'offline': (4.0, 7.0, 0.8, 1.0), 'live': (6.0, 11.0, 0.7, 1.0)},
+                   b={'prior': (9, 9), 'offline': (5.5, 8.5, 0.76, 0.9), 'live': (7.5, 9.0, 0.8, 1.0)})
+    assert _verdict(res, 'tuned offline hip+knee RMSE <= 5 deg on the mean') == 'holds'  # mean 4.75, max 5.5
+    assert _verdict(res, 'tuned offline shoulder+elbow RMSE <= 8 deg') == 'holds'  # mean 7.75, max 8.5
+    v = _verdict(res, 'tuned live hip+knee RMSE <= 5 deg')
+    assert v.startswith('misses') and 'b 7.5' in v and 'mean +1.8' in v
+    assert _verdict(res, 'tuned live shoulder+elbow RMSE').startswith('misses (mean +2.0, a 11.0')
+    assert _verdict(res, 'tuned offline model IoU >= 0.75') == 'holds'
+    assert _verdict(res, 'tuned live model IoU >= 0.75') == 'misses on 1 of 2'
+    assert _verdict(res, 'key-frame F1(+-2) >= 0.95') == 'misses (b 0.90)'
+
+
+def test_missing_arm_truth_is_left_out_of_the_arm_targets():
+    res = _results(a={'prior': (6, 9), 'offline': (5, 7), 'live': (5, 7)},
+                   stroke={'prior': (6, math.nan), 'offline': (5, math.nan), 'live': (5, math.nan)})
+    means = bf.group_means(res, ['a', 'stroke'], ('offline',))
+    assert means['offline']['shoulder_elbow'] == 7.0 and means['offline']['hip_knee'] == 5.0
+    assert _verdict(res, 'tuned offline shoulder+elbow RMSE <= 8') == 'holds'
+
+
+def test_dev_walks_need_f1_one():
+    res = _results(m={'prior': (6, 9), 'offline': (5, 7), 'live': (5, 7)},
+                   c1={'offline': (math.nan, math.nan, 0.7, 1.0)}, c2={'offline': (math.nan, math.nan, 0.7, 0.9)})
+    assert _verdict(res, 'CASIA-B / DAVIS', mocap=['m'], dev=['c1', 'c2']) == 'misses (c2 0.90)'
 
 
 @pytest.fixture(scope='module')
-def tiny():
-    cam = CameraModel.default(320, 240)
-    seqs = bf.synthetic_sequences(cam, N_FRAMES, quick=True)  # the nominal walk: kappa = factors = 1
-    rows = (('keyframe', {}), ('per_frame', dict(mode='per_frame', per_frame_max_evals=30)), ('prior', bf.PRIOR))
-    report = bf.run_benchmark(seqs, rows=rows, lag=3, log=lambda *a: None)
-    return seqs, report
+def tiny(tmp_path_factory):
+    """A data folder with one mocap_renders-style walk (the fitter's own synthesis: cheap and well fitted)."""
+    from gait_sim.render_folder import write_synthetic_folder
+    from gait_sim.synthesis import synthesize_walk
+
+    data = tmp_path_factory.mktemp('data')
+    walk = synthesize_walk(n_frames=56, fps=30.0, cadence_steps_per_min=110, depth_y_m=5.5, start_phase=0.1)
+    write_synthetic_folder(data / 'mocap_renders' / 'tiny-walk', walk, bf.render_camera(), name='tiny-walk')
+    seqs, skipped = bf.find_sequences(data)
+    work = tmp_path_factory.mktemp('work')
+    mine = [s for s in seqs if s.name == 'tiny-walk']
+    results = bf.run_all(mine, rows=('prior_true', 'prior', 'offline'), work=work, jobs=1, log=lambda *a: None)
+    return seqs, skipped, mine, results
 
 
-def test_joint_errors_resolve_left_right_and_measure_degrees():
-    rng = np.random.default_rng(1)
-    G = rng.normal(0.0, 0.4, (30, 12))
-    e = bf.joint_errors(G, G)
-    assert not e['swapped'] and np.allclose(e['rmse'], 0.0)
-    # The mirrored pose scores as perfect, flagged as swapped.
-    e = bf.joint_errors(bf.mirrored(G), G)
-    assert e['swapped'] and np.allclose(e['rmse'], 0.0)
-    # A constant 2 deg error on the left knee: 2 deg there, 0 elsewhere; the per-joint figure is max(l, r).
-    P = G.copy()
-    P[:, 6] += 2 * DEG
-    e = bf.joint_errors(P, G)
-    assert not e['swapped']
-    np.testing.assert_allclose(e['rmse'], [0, 0, 2, 0, 0, 0, 0, 0], atol=1e-9)
-    assert bf.per_joint(e['rmse']) == pytest.approx({'hip': 0.0, 'knee': 2.0, 'shoulder': 0.0, 'elbow': 0.0})
-    # Torso columns are not scored.
-    P[:, :4] += 1.0
-    assert bf.joint_errors(P, G)['rmse'][2] == pytest.approx(2.0)
+def test_sequences_found_and_absent_ones_named(tiny):
+    seqs, skipped, mine, _ = tiny
+    assert [(s.name, s.group) for s in seqs] == [('tiny-walk', 'mocap'), ('own-synthesis', 'synthetic')]
+    text = ' '.join(skipped)
+    for what in ('dm-walk-jacket', 'dm-long-walk-slim', 'CASIA-B', 'DAVIS'):
+        assert what in text
 
 
-def test_report_structure_and_perfect_knowledge_accuracy(tiny):
-    seqs, report = tiny
-    (entry,) = report['sequences']
-    assert entry['name'] == 'syn_nominal' and entry['group'] == 'synthetic' and entry['frames'] == N_FRAMES
-    assert list(entry['rows']) == ['keyframe', 'per_frame', 'prior']
-    for r in entry['rows'].values():
-        assert set(r['rmse']) == {'hip', 'knee', 'shoulder', 'elbow'}
-        assert r['frames'] == N_FRAMES and r['fitted'] >= N_FRAMES - 5
-        assert 0.0 < r['iou'] <= 1.0 and r['cpu_ms'] > 0 and r['worst_step_ms'] >= 0
-        assert all(math.isfinite(v) and v >= 0 for v in r['rmse'].values())
-    # The walk is the normative model itself: the perfectly timed prior is exact ...
-    assert all(entry['oracle'][j] < 1e-6 for j in ('hip', 'knee', 'shoulder', 'elbow'))
-    # ... and key-frame tuning with true key frames and footprints recovers the angles closely.
-    k = entry['rows']['keyframe']
-    assert k['rmse']['hip'] < 4 and k['rmse']['knee'] < 4, k['rmse']
-    assert k['rmse']['shoulder'] < 4 and k['rmse']['elbow'] < 4, k['rmse']
-    assert k['iou'] > 0.8
-    s = report['summary']
-    assert set(s) == {'synthetic', 'all'}
-    assert s['all']['keyframe']['cpu_ratio'] == pytest.approx(1.0)
-    assert s['all']['per_frame']['cpu_ratio'] == pytest.approx(
-        entry['rows']['per_frame']['cpu_ms'] / k['cpu_ms'])
-    # Pooled over one sequence = that sequence.
-    assert s['synthetic']['keyframe']['rmse'] == pytest.approx(k['rmse'])
+def test_rows_through_import_and_process(tiny):
+    _, _, mine, results = tiny
+    rows = results['tiny-walk']['rows']
+    assert list(rows) == ['prior_true', 'prior', 'offline']
+    prior = rows['prior']
+    assert prior['fitted'] == prior['frames'] > 40
+    # --prior-only: every factor and offset exactly at the prior in FrameStatus.
+    for f in ('kappa', 'knee_scale', 'shoulder_scale', 'elbow_scale'):
+        assert prior['factors'][f] == {'median': 1.0, 'min': 1.0, 'max': 1.0}
+    assert prior['factors']['shoulder_offset_deg']['max'] == 0.0
+    # The walk is the normative model drawn by the fitter's own body: the prior is close, the overlap high.
+    assert rows['prior_true']['hip_knee'] < 2.0
+    for r in ('prior', 'offline'):
+        assert rows[r]['hip_knee'] < 8.0 and rows[r]['iou'] > 0.7, (r, rows[r]['hip_knee'], rows[r]['iou'])
+        assert rows[r]['key_frames']['f1'] >= 0.8
+        assert rows[r]['cpu_ms']['fitter'] > 0 and rows[r]['cpu_ms']['total'] >= rows[r]['cpu_ms']['fitter']
 
 
-def test_verdicts_and_markdown(tiny, tmp_path):
-    seqs, report = tiny
-    v = {t: verdict for t, _, verdict in bf.verdicts(report['summary'])}
-    assert v['hip RMSE <= 5 deg (keyframe row, synthetic)'] == 'holds'
-    assert any(t.startswith('CPU <= per_frame / 5 (keyframe row') for t in v)
-    entry = report['sequences'][0]
-    frames = bf.overlay_frames(entry, 3)
-    assert len(frames) == 3
-    png = tmp_path / 'bench' / 'fitting_tiny.png'
-    bf.overlay_strip(seqs[0], entry, frames, png)
-    img = cv2.imread(str(png))
-    assert img is not None and img.shape[0] > 3 * 100 and img.shape[1] > 3 * 100
-    md = bf.write_markdown(report, tmp_path / 'fitting.md', machine=bf.machine_info(), command='test', args_text='tiny',
-                           overlays=[('tiny', 'bench/fitting_tiny.png')], casia={'skipped': 'no data'},
-                           skipped=['DeepMimic sequences: test'], wall_s=1.0)
-    assert (tmp_path / 'fitting.md').read_text() == md
-    for needle in ('## Targets (keyframe and offline rows)', '| syn_nominal | keyframe |', '| syn_nominal | oracle prior |',
-                   '| synthetic | per_frame |', 'Skipped: no data', '**Skipped**: DeepMimic sequences: test',
-                   '![tiny](bench/fitting_tiny.png)'):
-        assert needle in md, needle
-
-
-def test_missing_data_is_skipped_with_a_reason(tmp_path):
-    cam = CameraModel.default(320, 240)
-    seqs, why = bf.deepmimic_sequences(tmp_path, cam, 10)
-    assert seqs == [] and 'not found' in why
-    assert 'not found' in bf.run_casia(tmp_path, lag=3)['skipped']
+def test_report(tiny, tmp_path):
+    _, skipped, mine, results = tiny
+    machine = bf.machine_info()
+    md = bf.write_markdown(tmp_path / 'fitting.md', results, mine, rows=('prior_true', 'prior', 'offline'),
+                           machine=machine, command='test', wall_s=1.0, skipped=skipped, plots=[], jobs=1)
+    assert '## Targets' in md and '## Data sources and licences' in md
+    assert '| tiny-walk |' in md and 'prior, true phase' in md and 'tuned offline' in md
+    assert 'tuned offline never worse than the prior with its own phase' in md
+    lines = bf.headline(results, ['tiny-walk'], ('prior', 'offline'))
+    assert lines[1].startswith('tiny-walk') and lines[-1].startswith('mean')
