@@ -9,6 +9,7 @@ import pytest
 
 from gait_common.camera import CameraModel
 from gait_common.errors import ConfigError
+from gait_fitter.fitdata import admit
 from gait_fitter.fitting import (
     TIMING_AFTER,
     TIMING_BEFORE,
@@ -24,7 +25,9 @@ from gait_fitter.fitting import (
     nelder_mead_max,
     optimize_pose,
 )
+from gait_fitter.person import Person
 from gait_fitter.render import SilhouetteRenderer, rqi
+from gait_fitter.scoring import Scorer
 from gait_sim.synthesis import synthesize_walk
 
 CAM = CameraModel.default(320, 240)
@@ -91,15 +94,24 @@ def _iou(res, masks):
 # --------------------------------------------------------------------------------------------------
 @pytest.mark.parametrize(('field', 'value'), [
     ('mode', 'fast'), ('hold_max_frames', -1), ('default_half_period_s', 0.0), ('min_person_px', 0),
-    ('knee_max', 0.1), ('arm_search', 'random'), ('first_key_frame_phase', 0.25), ('search_subsample', 0),
-    ('default_height_m', math.nan), ('kappa_blend', 'cubic'), ('footprint_foot_fraction', 1.5),
+    ('knee_max', 0.1), ('correction', 'search'), ('first_key_frame_phase', 0.25), ('search_subsample', 0),
+    ('default_height_m', math.nan), ('release', 'later'), ('footprint_foot_fraction', 1.5),
     ('leg_assignment', 'left'), ('width_min', 2.0), ('phase_search', 0.5), ('position_search_m', -0.1),
-    ('search_budget', -1), ('rqi_downsample', -1), ('rqi_samples', (1, 3)), ('shoulder_offset_min_deg', 5.0),
-    ('shoulder_offset_max_deg', 120.0),
+    ('search_budget', -1), ('rqi_downsample', -1), ('rqi_samples', (1, 3)), ('rqi_samples', (2, 2)),
+    ('shoulder_offset_min_deg', 5.0), ('shoulder_offset_max_deg', 120.0), ('knee_init', 2.0), ('kappa_max', 0.1),
+    ('hold_max_frames', 2.5), ('prior_only', 'yes'), ('refine_span_min', -0.1), ('motion_model', 'nope'),
 ])
 def test_config_rejects_bad_values_naming_the_field(field, value):
     with pytest.raises(ConfigError, match=field):
         FitterConfig(**{field: value})
+
+
+def test_config_accepts_ints_for_floats_and_refuses_removed_options():
+    cfg = FitterConfig(default_height_m=2, phase_search=0)
+    assert isinstance(cfg.default_height_m, float) and cfg.default_height_m == 2.0
+    for name in ('arm_search', 'kappa_blend', 'kappa_source', 'depth_source', 'correction_max_evals'):
+        with pytest.raises(TypeError, match=name):
+            FitterConfig(**{name: None})
 
 
 def test_golden_section_finds_maximum():
@@ -324,17 +336,6 @@ def test_deterministic():
         assert np.array_equal(a.pose, b.pose) and a.rqi == b.rqi
 
 
-def test_arm_search_variants_agree():
-    walk, masks = _walk(n_frames=40, shoulder_scale=1.4, elbow_scale=1.3)
-    found = {}
-    for method in ('nelder_mead', 'coordinate'):
-        fitter = GaitFitter(_config(walk, arm_search=method, refine_online=False), CAM)
-        _run(fitter, _inputs(walk, masks))
-        found[method] = fitter.factors
-    assert abs(found['nelder_mead'][1] - found['coordinate'][1]) < 0.3
-    assert abs(found['nelder_mead'][2] - found['coordinate'][2]) < 0.3
-
-
 # --------------------------------------------------------------------------------------------------
 # per-frame mode
 # --------------------------------------------------------------------------------------------------
@@ -377,7 +378,7 @@ def test_per_frame_mode_one_result_per_frame_and_improves():
 
 def test_key_frame_searches_are_budgeted_per_step():
     """No step() runs a whole key-frame search: at most search_budget search renders, plus the correction
-    and the output render of each released frame; the search results are the same as offline (deterministic)."""
+    (at most four alignments) and the output render of each released frame."""
     walk, masks = _walk(kappa=1.1)
     cfg = _config(walk)
     fitter = GaitFitter(cfg, CAM)
@@ -392,19 +393,25 @@ def test_key_frame_searches_are_budgeted_per_step():
     assert [r.frame_index for r in res] == list(range(walk.n_frames))
     assert fitter.stats['searches'] >= 2
     for renders, released in per_step:
-        assert renders <= cfg.search_budget + released * (cfg.correction_max_evals + 1)
+        assert renders <= cfg.search_budget + released * 5
     assert np.mean(_iou(res, masks)) >= 0.8
 
 
-def _aligner(walk, **kw):
-    fitter = GaitFitter(_config(walk, **kw), CAM)
-    fitter._height = walk.body.height_m
-    return fitter
+def _scorer(walk, **kw):
+    """A scorer of the walk's own body (its height, the default girth) through CAM."""
+    return Scorer(_config(walk, **kw), Person(walk.body.height_m), {'renders': 0, 'position_evals': 0}, CAM)
+
+
+def _frame(scorer, mask, index=0):
+    fr, _ = admit(FitInput(index, index, mask, CycleInfo((), (), None)), scorer.camera, camera_fixed=True,
+                  min_person_px=200)
+    scorer.note_frame(fr)
+    return fr
 
 
 @pytest.mark.parametrize('slide_m', [-1.5, -0.35, -0.08, 0.0, 0.12, 0.4, 1.2])
 def test_template_alignment_recovers_a_known_slide(slide_m):
-    """The silhouette is the model slid along the heading by a known distance: ``_align`` finds it (to
+    """The silhouette is the model slid along the heading by a known distance: ``Scorer.align`` finds it (to
     about a search pixel) in one render, and its RQI is ~1. Slides beyond the +-0.6 m range (a panning
     camera) are found too: the window also covers the slide that puts the model's centroid on the
     silhouette's."""
@@ -413,17 +420,21 @@ def test_template_alignment_recovers_a_known_slide(slide_m):
     r = SilhouetteRenderer(walk.body, CAM)
     moved = pose.copy()
     moved[:2] += slide_m * np.array([math.cos(pose[3]), math.sin(pose[3])])
-    fitter = _aligner(walk, tune_width=False)
-    fr = fitter._admit(FitInput(0, 0, r.render(moved), CycleInfo((), (), None)))
-    n0 = fitter.stats['renders']
-    q, d = fitter._align(fr, pose, 0.6)
-    assert fitter.stats['renders'] - n0 == 1
-    px_per_m = CAM.K[0, 0] / 5.0 / fitter.rqi_factor  # search pixels per metre at 5 m
+    scorer = _scorer(walk)
+    assert scorer.person.body == walk.body
+    fr = _frame(scorer, r.render(moved))
+    n0 = scorer.stats['renders']
+    q, d = scorer.align(fr, pose, 0.6)
+    assert scorer.stats['renders'] - n0 == 1
+    px_per_m = CAM.K[0, 0] / 5.0 / scorer.rqi_factor  # search pixels per metre at 5 m
     assert d == pytest.approx(slide_m, abs=1.0 / px_per_m)
     # search resolution and sampling: ~0.85 for an exact match (far slides: the slid template differs from
     # the render there, perspective); never below the unslid pose's
     assert q > (0.8 if abs(slide_m) <= 0.6 else 0.65)
-    assert q >= fitter._rqi(fr, pose) - 1e-9
+    assert q >= scorer.rqi(fr, pose) - 1e-9
+    # the search candidates are scored after that slide, unless the correction is off
+    assert scorer.score(fr, pose) == q
+    assert _scorer(walk, correction='none').score(fr, pose) == pytest.approx(scorer.rqi(fr, pose))
 
 
 def test_template_alignment_slides_a_cut_person_out_of_the_image():
@@ -439,9 +450,8 @@ def test_template_alignment_slides_a_cut_person_out_of_the_image():
     moved[0] += slide
     mask = r.render(moved)
     assert 0 < mask.sum() < 0.7 * r.render(pose).sum()
-    fitter = _aligner(walk, tune_width=False)
-    fr = fitter._admit(FitInput(0, 0, mask, CycleInfo((), (), None)))
-    q, d = fitter._align(fr, pose, 3.0)
+    scorer = _scorer(walk)
+    q, d = scorer.align(_frame(scorer, mask), pose, 3.0)
     assert d == pytest.approx(slide, abs=0.03)
     assert q > 0.6  # the cut silhouette is small, so search-resolution edges weigh more
 
@@ -455,7 +465,7 @@ def test_offline_release_holds_the_sequence_and_searches_once():
     for inp in _inputs(walk, masks):
         early += fitter.step(inp)
     assert early == []
-    spans = [f.index for f, _ in fitter._search_frames()]
+    spans = [f.index for f, _ in fitter.tuner.search_frames()]
     res = fitter.flush()
     assert [r.frame_index for r in res] == list(range(walk.n_frames))
     assert fitter.stats['searches'] == 1
@@ -475,16 +485,16 @@ def test_search_resolution_follows_the_person_size():
         cam = CameraModel.default(320 * scale, 240 * scale)
         walk = synthesize_walk(n_frames=3, fps=25.0, height_m=1.75, depth_y_m=5.0)
         r = SilhouetteRenderer(walk.body, cam)
-        fitter = GaitFitter(FitterConfig(), cam)
+        scorer = Scorer(FitterConfig(), Person(1.75), {}, cam)
         whole = r.render(walk.poses[0])
         cut = np.zeros_like(whole)  # the person moved left until the image border cuts it in half
         cx = int(np.nonzero(whole.any(axis=0))[0].mean())
         cut[:, :whole.shape[1] - cx] = whole[:, cx:]
-        assert fitter._admit(FitInput(0, 0, cut, CycleInfo((), (), None))).partial
-        assert fitter._rqi_f is None  # a cut silhouette decides nothing
-        fr = fitter._admit(FitInput(1, 1, r.render(walk.poses[1]), CycleInfo((), (), None)))
-        assert not fr.partial
-        sizes[scale] = (fitter.rqi_factor, fr.stats['roi'][3])
+        assert _frame(scorer, cut).partial
+        assert not scorer.rqi_factor_fixed  # a cut silhouette decides nothing
+        fr = _frame(scorer, r.render(walk.poses[1]), 1)
+        assert not fr.partial and scorer.rqi_factor_fixed
+        sizes[scale] = (scorer.rqi_factor, fr.sil.roi[3])
     (f1, h1), (f4, h4) = sizes[1], sizes[4]
     assert f1 == max(2, round(h1 / 80))
     assert f4 == round(h4 / 80) and f4 >= 3 * f1
@@ -556,7 +566,7 @@ def test_a_shed_frame_costs_no_search_renders():
     inputs = _inputs(walk, masks)
     for inp in inputs[:30]:
         fitter.step(inp)
-    assert fitter._jobs  # searches under way
+    assert fitter.scheduler.pending()  # searches under way
     n0 = fitter.stats['renders']
     shed = FitInput(30, inputs[30].stamp_ns, None, inputs[30].cycle, status='shed', detail='overload')
     out = fitter.step(shed)
