@@ -9,8 +9,15 @@ Writes, per frame i, with the same header (stamp ``START + i / fps``, frame_id `
   principal point at the image centre, no distortion);
 - ``/camera/image_raw`` (sensor_msgs/Image, bgr8);
 - ``/camera/mask`` (sensor_msgs/Image, mono8 0/255): from ``--masks DIR`` (PNG files, non-zero =
-  person), else from :class:`gait_tracker.segmentation.Segmenter` (default configuration), learned
-  from ``--background VIDEO`` (an empty-scene clip; then frozen) when given, else a running model.
+  person), else from :class:`gait_tracker.segmentation.Segmenter` (default configuration) with the
+  background learned from ``--background VIDEO`` (an empty-scene clip) when given, else built from the
+  footage itself in a first pass over it (a temporal median over the frames in which each pixel is
+  stable: a person in view from the first frame leaves no ghost). Either way the exposure and white
+  balance of each frame are matched to the background before subtraction.
+
+It then reports how plausible the masks look (frames with exactly one person-sized blob, mean mask area
+as a fraction of the frame; :class:`gait_tracker.segmentation.MaskQuality`) and warns, saying what to try,
+when they look wrong.
 
 The input is a video file (anything ``cv2.VideoCapture`` decodes; fps from the file unless ``--fps``)
 or a directory of images (``.png .jpg .jpeg .bmp .tif .tiff``, in natural name order: ``2.png``
@@ -36,6 +43,7 @@ import numpy as np
 from gait_common import names
 from gait_common.camera import CameraModel
 from gait_common.errors import ConfigError, GaitError, ImageError
+from gait_tracker.segmentation import MaskQuality
 
 #: First stamp of imported bags (s since the epoch), as make_bag's: fixed, so an import is reproducible.
 START_S = 1_765_000_000
@@ -236,6 +244,13 @@ class ImportSummary:
     frames_with_person: int = 0
     mean_mask_px: float = 0.0
     segment_ms_per_frame: float | None = None
+    #: Seconds spent building the background from the footage (first pass), when it was.
+    background_s: float | None = None
+    #: Smallest and largest per-channel (B, G, R) gain of the frames against the background.
+    gain_range: tuple[tuple[float, float, float], tuple[float, float, float]] | None = None
+    quality: MaskQuality | None = None
+    #: What looks wrong with the masks and what to try (empty when they look plausible).
+    warnings: list[str] = field(default_factory=list)
     counts: dict[str, int] = field(default_factory=dict)
     first_stamp_ns: int = 0
 
@@ -243,11 +258,17 @@ class ImportSummary:
         dur = self.frames / self.fps if self.fps else 0.0
         out = [f'frames:       {self.frames} ({self.width}x{self.height}) at {self.fps:g} fps ({self.fps_source}), '
                f'{dur:.2f} s',
-               f'masks:        {self.mask_source}',
-               f'              {self.frames_with_person}/{self.frames} frames with a person, '
-               f'mean mask {self.mean_mask_px:.0f} px']
+               f'masks:        {self.mask_source}']
+        if self.quality is not None:
+            out.extend(f'              {line}' for line in self.quality.lines())
+        out[-1] += f' (mean mask {self.mean_mask_px:.0f} px)'
+        if self.gain_range is not None:
+            lo, hi = self.gain_range
+            out.append('              exposure / white balance against the background: gain ' + ', '.join(
+                f'{c} {a:.2f}..{b:.2f}' for c, a, b in zip('BGR', lo, hi, strict=True)))
         if self.segment_ms_per_frame is not None:
-            out.append(f'              segmentation {self.segment_ms_per_frame:.2f} ms/frame')
+            extra = f' (+ {self.background_s:.1f} s to build the background)' if self.background_s is not None else ''
+            out.append(f'              segmentation {self.segment_ms_per_frame:.2f} ms/frame{extra}')
         out.append(f'camera_info:  {self.camera_source}')
         s, ns = divmod(self.first_stamp_ns, 1_000_000_000)
         out.append(f'stamps:       {s}.{ns:09d} s + i / {self.fps:g}')
@@ -302,12 +323,23 @@ def import_footage(source, output, *, masks=None, background=None, fps: float | 
             if bg[0].shape[:2] != (h, w):
                 raise FootageError(f'--background {background} is {bg[0].shape[1]}x{bg[0].shape[0]}, '
                                    f'the frames are {w}x{h}')
-            segmenter.learn_background(bg)
-            summary.mask_source = (f'segmenter ({segmenter.config.method}), background learned from '
-                                   f'{len(bg)} frames of {background}, then frozen')
+            try:
+                segmenter.learn_background(bg)
+            except ValueError as err:
+                raise FootageError(f'--background {background}: {err}') from None
+            summary.mask_source = (f'segmenter, background learned from {len(bg)} frames of {background} '
+                                   '(the empty scene)')
         else:
-            summary.mask_source = (f'segmenter ({segmenter.config.method}), running model (no --background: '
-                                   'a person in the first frames leaves a ghost)')
+            # First pass: the background from the footage itself (frames spread over the whole clip).
+            t0 = time.perf_counter()
+            stride = max(1, math.ceil(footage.n_frames / segmenter.config.background_max_frames))
+            try:
+                used = segmenter.background_from_footage(f for i, f in enumerate(footage.frames()) if i % stride == 0)
+            except ValueError as err:
+                raise FootageError(f'cannot build the background from {source}: {err}') from None
+            summary.background_s = time.perf_counter() - t0
+            summary.mask_source = (f'segmenter, background built from {used} frames of the footage itself '
+                                   '(no --background; the camera must not move)')
     cam_fields = load_camera_info(camera_info, w, h) if camera_info is not None else None
     if cam_fields is None:
         cam = CameraModel.default(w, h)
@@ -321,6 +353,8 @@ def import_footage(source, output, *, masks=None, background=None, fps: float | 
     summary.first_stamp_ns = START_S * 1_000_000_000
     seg_time = 0.0
     area = 0
+    quality = MaskQuality()
+    gains = []
     out_path = Path(output)
     try:
         with BagWriter(out_path, overwrite=overwrite) as writer:
@@ -338,10 +372,14 @@ def import_footage(source, output, *, masks=None, background=None, fps: float | 
                 writer.write_ros(names.TOPIC_IMAGE, img, t)
                 if mask_files is not None:
                     mask = read_mask(mask_files[i], i, w, h)
+                    quality.add(mask)
                 else:
                     t0 = time.perf_counter()
                     mask = segmenter.step(frame)
                     seg_time += time.perf_counter() - t0
+                    quality.add(mask, segmenter.last_selection)
+                    if segmenter.config.compensate_gain:
+                        gains.append(segmenter.last_gain)
                 m = Image()
                 m.header = header
                 fill_image_msg(m, mask.astype(np.uint8) * 255)
@@ -361,6 +399,12 @@ def import_footage(source, output, *, masks=None, background=None, fps: float | 
     summary.mean_mask_px = area / max(1, summary.frames_with_person)
     if segmenter is not None and written:
         summary.segment_ms_per_frame = 1000 * seg_time / written
+    if gains:
+        g = np.asarray(gains)
+        summary.gain_range = (tuple(g.min(axis=0).tolist()), tuple(g.max(axis=0).tolist()))
+    summary.quality = quality
+    shift = segmenter.background.camera_shift_px if segmenter is not None and segmenter.background else None
+    summary.warnings = quality.warnings(segmented=segmenter is not None, camera_shift_px=shift)
     return summary
 
 
@@ -370,7 +414,8 @@ def main(argv=None) -> int:
     ap.add_argument('source', help='a video file or a directory of images')
     ap.add_argument('-o', '--output', required=True, help='output rosbag2 directory (MCAP)')
     ap.add_argument('--masks', help='directory of PNG masks (non-zero = person), one per frame')
-    ap.add_argument('--background', help='video of the empty scene: learn the background from it, then freeze')
+    ap.add_argument('--background', help='video of the empty scene, same camera and place (default: the background '
+                    'is built from the footage itself)')
     ap.add_argument('--fps', type=float, help='frame rate (default: the video\'s; 25 for image directories)')
     ap.add_argument('--camera-info', help='ROS camera_calibration YAML (default: the documented default camera)')
     ap.add_argument('--overwrite', action='store_true', help='replace the output if it exists')
@@ -387,6 +432,8 @@ def main(argv=None) -> int:
     for line in summary.lines():
         print(line)
     print(f'output:       {args.output}')
+    for text in summary.warnings:
+        print(f'import: warning: the masks look wrong: {text}', file=sys.stderr)
     return 0
 
 

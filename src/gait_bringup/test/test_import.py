@@ -16,26 +16,26 @@ DATA = Path(__file__).resolve().parents[3] / '..' / 'shared' / 'data'
 CASIA = DATA / 'casia_b_090'
 
 
-def _scene(i: int | None, rng) -> tuple[np.ndarray, np.ndarray]:
+def _scene(i: int | None, rng, *, seed: int = 99, gain: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
     """A textured static scene; a dark box walking right when ``i`` is a frame index (None = empty)."""
-    t = cv2.GaussianBlur(np.random.default_rng(99).uniform(0, 1, (H, W, 3)).astype(np.float32), (0, 0), 3.0)
+    t = cv2.GaussianBlur(np.random.default_rng(seed).uniform(0, 1, (H, W, 3)).astype(np.float32), (0, 0), 3.0)
     img = (80 + 120 * (t - t.min()) / (t.max() - t.min()))
     mask = np.zeros((H, W), bool)
     if i is not None:
         x = 20 + 4 * i
         mask[25:85, x:x + 18] = True
         img[mask] = 30
-    img = np.clip(img + rng.normal(0, 1.5, img.shape), 0, 255).astype(np.uint8)
+    img = np.clip(img * gain + rng.normal(0, 1.5, img.shape), 0, 255).astype(np.uint8)
     return img, mask
 
 
-def _video(path, n, *, fps=10.0, person=True):
+def _video(path, n, *, fps=10.0, person=True, seed=99, gain=1.0):
     vw = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*'MJPG'), fps, (W, H))
     assert vw.isOpened(), 'OpenCV cannot write MJPG'
     rng = np.random.default_rng(1)
     masks = []
     for i in range(n):
-        img, m = _scene(i if person else None, rng)
+        img, m = _scene(i if person else None, rng, seed=seed, gain=gain)
         vw.write(img)
         masks.append(m)
     vw.release()
@@ -103,20 +103,68 @@ def test_video_with_background_clip(tmp_path):
     assert np.allclose(np.asarray(info.k).reshape(3, 3), [[1.2 * W, 0, W / 2], [0, 1.2 * W, H / 2], [0, 0, 1]])
 
 
-def test_video_without_background_uses_a_running_model(tmp_path):
-    video, _ = _video(tmp_path / 'walk.avi', 6)
+def test_video_without_background_builds_it_from_the_footage(tmp_path):
+    video, truth = _video(tmp_path / 'walk.avi', 16)  # the box is in view from frame 0
     s = import_footage(video, tmp_path / 'bag', fps=50.0)
-    assert 'running model' in s.mask_source and s.fps == 50.0 and s.fps_source == '--fps'
+    assert 'built from 16 frames of the footage itself' in s.mask_source
+    assert s.fps == 50.0 and s.fps_source == '--fps' and s.background_s is not None
     got = _read(tmp_path / 'bag')
     stamps = [_ns(m) for _, m in got['/camera/mask']]
     assert np.all(np.diff(stamps) == 20_000_000)
     assert stamps == [_ns(m) for _, m in got['/camera/image_raw']]
+    masks = [_arr(m) > 0 for _, m in got['/camera/mask']]
+    for i, m in enumerate(masks):
+        assert _iou(m, truth[i]) > 0.8, i
+        if i >= 5:  # the box has left where it stood at the start: no ghost there
+            assert not (m & truth[0]).any(), i
+    assert s.warnings == [] and s.quality.one_person == 16
+
+
+def test_background_clip_of_another_exposure_is_compensated(tmp_path):
+    video, truth = _video(tmp_path / 'walk.avi', 10)
+    bg, _ = _video(tmp_path / 'empty.avi', 15, person=False, gain=0.8)  # recorded darker
+    s = import_footage(video, tmp_path / 'bag', background=bg)
+    masks = [_arr(m) > 0 for _, m in _read(tmp_path / 'bag')['/camera/mask']]
+    assert min(_iou(m, t) for m, t in zip(masks, truth, strict=True)) > 0.8
+    lo, hi = s.gain_range
+    assert all(1.2 < g < 1.3 for g in lo + hi), s.gain_range
+    assert s.warnings == []
+    assert any('gain B 1.2' in line for line in s.lines())
+
+
+def test_masks_that_look_wrong_are_reported_with_what_to_try(tmp_path, capsys):
+    video, _ = _video(tmp_path / 'walk.avi', 8)
+    other, _ = _video(tmp_path / 'other.avi', 10, person=False, seed=7)  # the empty scene of another place
+    argv = [str(video), '--background', str(other), '-o', str(tmp_path / 'bag')]
+    assert main(argv) == 0
+    out, err = capsys.readouterr()
+    assert 'one person-sized blob in 0/8 frames' in out
+    assert 'import: warning: the masks look wrong: the masks cover' in err
+    assert '--background' in err and '--masks' in err
+    # A good import prints no warning.
+    good, _ = _video(tmp_path / 'empty.avi', 10, person=False)
+    assert main([str(video), '--background', str(good), '-o', str(tmp_path / 'bag2')]) == 0
+    out, err = capsys.readouterr()
+    assert 'warning' not in err and 'one person-sized blob in 8/8 frames' in out
+
+
+def test_mask_files_that_look_wrong_are_reported(tmp_path):
+    frames, _ = _image_dir(tmp_path / 'img', 4)
+    (tmp_path / 'masks').mkdir()
+    for i in range(4):
+        m = np.zeros((H, W), np.uint8)
+        m[:, : W // 2 + 10] = 255
+        cv2.imwrite(str(tmp_path / 'masks' / f'{i:05d}.png'), m)
+    s = import_footage(frames, tmp_path / 'bag', masks=tmp_path / 'masks')
+    assert s.quality.one_person == 0 and s.quality.mean_area_fraction > 0.5
+    assert s.warnings and all('check the mask files' in w for w in s.warnings)
 
 
 def test_image_dir_with_masks_matched_by_name(tmp_path):
     frames, truth = _image_dir(tmp_path / 'img', 5, mask_dir=tmp_path / 'masks')
     s = import_footage(frames, tmp_path / 'bag', masks=tmp_path / 'masks')
     assert s.fps == 25.0 and s.frames == 5 and s.frames_with_person == 5
+    assert s.quality.one_person == 5 and s.warnings == []
     got = _read(tmp_path / 'bag')
     for i, (_, m) in enumerate(got['/camera/mask']):
         assert np.array_equal(_arr(m) > 0, truth[i])
@@ -225,15 +273,24 @@ def test_unreadable_image_mid_directory_removes_the_partial_bag(tmp_path):
     assert not (tmp_path / 'bag').exists()
 
 
-@pytest.mark.data
-def test_casia_walk_with_the_empty_room_clip(tmp_path):
+def _need_casia():
     if not CASIA.is_dir():
         pytest.skip(f'real data not found at {CASIA.resolve()} (../shared/data is not part of the repo)')
-    s = import_footage(CASIA / '001-nm-01-090.avi', tmp_path / 'bag', background=CASIA / '001-bkgrd-090.avi')
-    assert (s.frames, s.width, s.height, s.fps) == (106, 320, 240, 25.0)
-    got = _read(tmp_path / 'bag')
-    masks = [_arr(m) > 0 for _, m in got['/camera/mask']]
+
+
+def _casia_masks(tmp_path, name, **kwargs):
+    s = import_footage(CASIA / '001-nm-01-090.avi', tmp_path / name, **kwargs)
+    got = _read(tmp_path / name)
     assert [_ns(m) for _, m in got['/camera/mask']] == [_ns(m) for _, m in got['/camera/image_raw']]
+    return s, [_arr(m) > 0 for _, m in got['/camera/mask']]
+
+
+@pytest.mark.data
+def test_casia_walk_with_the_empty_room_clip(tmp_path):
+    _need_casia()
+    s, masks = _casia_masks(tmp_path, 'bag', background=CASIA / '001-bkgrd-090.avi')
+    assert (s.frames, s.width, s.height, s.fps) == (106, 320, 240, 25.0)
+    assert s.warnings == [] and s.quality.one_person_fraction > 0.95
     # The room is empty until the walker enters at the right (frame ~37).
     assert not any(m.any() for m in masks[:35])
     # Fully in view (frames 46..98): one person-sized silhouette about 140 px tall, feet on the floor
@@ -244,3 +301,23 @@ def test_casia_walk_with_the_empty_room_clip(tmp_path):
         assert 125 <= ys.max() - ys.min() + 1 <= 155, i
         assert 180 <= ys.max() <= 205, i
         assert xs.max() - xs.min() < 90, i
+
+
+@pytest.mark.data
+def test_casia_walk_with_a_darkened_clip_and_with_none_gives_the_same_masks(tmp_path):
+    _need_casia()
+    from gait_tracker.segmentation import read_video
+
+    clip = read_video(CASIA / '001-bkgrd-090.avi')
+    dark = tmp_path / 'dark.avi'
+    vw = cv2.VideoWriter(str(dark), cv2.VideoWriter_fourcc(*'FFV1'), 25.0, (320, 240))
+    assert vw.isOpened(), 'OpenCV cannot write FFV1'
+    for f in clip:
+        vw.write(np.clip(np.rint(f * np.float32(0.85)), 0, 255).astype(np.uint8))
+    vw.release()
+    _, ref = _casia_masks(tmp_path, 'ref', background=CASIA / '001-bkgrd-090.avi')
+    for name, kwargs in (('dark', {'background': dark}), ('none', {})):
+        s, masks = _casia_masks(tmp_path, name, **kwargs)
+        assert s.warnings == [], name
+        ious = [_iou(a, b) for a, b in zip(masks, ref, strict=True) if a.any() or b.any()]
+        assert np.mean(ious) > 0.95 and min(ious) > 0.8, (name, np.mean(ious), min(ious))

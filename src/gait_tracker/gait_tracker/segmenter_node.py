@@ -1,4 +1,10 @@
-"""gait_segmenter node: camera/image_raw -> camera/mask (mono8 0/255, the image's header) by background subtraction."""
+"""gait_segmenter node: camera/image_raw -> camera/mask (mono8 0/255, the image's header) by background subtraction.
+
+With ``background_video`` (the empty scene) the background is learned from it and frozen; without, it is a
+rolling estimate: the median of a ring buffer of ``rolling_frames`` frames, one taken every ``rolling_period``
+frames (:class:`gait_tracker.segmentation.RollingBackground`), so a person in view when the node starts leaves
+no lasting ghost. Either way each frame's exposure and white balance are matched to the background.
+"""
 
 from __future__ import annotations
 
@@ -41,7 +47,7 @@ def _check_path(value) -> None:
 #: Video of the empty scene (read once at start-up).
 BACKGROUND_VIDEO = ParamSpec('background_video', '',
                              "video of the empty scene to learn the background from, then frozen (read once at "
-                             "start-up); '' = a running model", _check_path)
+                             "start-up); '' = a rolling background (median of a ring buffer of frames)", _check_path)
 
 
 class SegmenterNode(Node):
@@ -66,7 +72,9 @@ class SegmenterNode(Node):
                                  event_callbacks=qos_warning_callbacks(self, names.TOPIC_IMAGE))
         self.images = self.masks = self.rejected = 0
         self.diag = Diagnostics(self, 'gait_segmenter', self._diag_values)
-        bg = f'learned from {len(self._background)} frames of {path}' if path else 'running model'
+        c = self.params.config
+        bg = (f'learned from {len(self._background)} frames of {path}' if path else
+              f'rolling (median of {c.rolling_frames} frames, one every {c.rolling_period})')
         start_up(self, ('input_qos', 'background_video'), note=f'background: {bg}')
 
     def _make_segmenter(self, config: SegmenterConfig) -> Segmenter:
@@ -106,8 +114,10 @@ class SegmenterNode(Node):
         self.diag.timed(t0)
 
     def _diag_values(self):
+        seg = self.segmenter
         return {'images': self.images, 'masks_out': self.masks, 'rejected': self.rejected,
-                'background_frames': self.segmenter.background_frames, 'frozen': self.segmenter.frozen}
+                'background': seg.source, 'background_frames': seg.background_frames, 'frozen': seg.frozen,
+                'gain_bgr': ' '.join(f'{g:.3f}' for g in seg.last_gain)}
 
 
 def main(args=None) -> int:

@@ -60,6 +60,7 @@ def test_mask_has_the_image_header_and_is_mono8_0_255(context, tmp_path):
     node, sent = _node(context, background_video=_background_video(tmp_path / 'bg.avi', rng))
     try:
         assert node.segmenter.frozen and node.segmenter.background_frames == 10
+        assert node.segmenter.source == 'clip'
         img = _image(_scene(np.random.default_rng(5), True), sec=12, nanosec=345)
         node.on_image(img)
         (m,) = sent
@@ -72,6 +73,34 @@ def test_mask_has_the_image_header_and_is_mono8_0_255(context, tmp_path):
         person[20:80, 50:70] = True
         got = a > 0
         assert (got & person).sum() / (got | person).sum() > 0.8
+    finally:
+        node.destroy_node()
+
+
+def _walker_scene(i: int) -> tuple[np.ndarray, np.ndarray]:
+    """The textured scene with a dark person 12 px wide at column 10 + 3 i (in view from frame 0)."""
+    img = _scene(np.random.default_rng(5), False)
+    person = np.zeros((H, W), bool)
+    person[20:80, 10 + 3 * i:22 + 3 * i] = True
+    img[person] = 30
+    return img, person
+
+
+def test_without_a_background_video_a_rolling_background_forgets_the_first_frames(context):
+    node, sent = _node(context, rolling_frames=5, rolling_period=2)
+    try:
+        assert node.segmenter.source == 'none'
+        for i in range(30):
+            img, person = _walker_scene(i)
+            node.on_image(_image(img, sec=i))
+        assert node.segmenter.source == 'rolling' and not node.segmenter.frozen
+        assert node.segmenter.background_frames == 5
+        got = np.frombuffer(bytes(sent[-1].data), np.uint8).reshape(H, W) > 0
+        start = _walker_scene(0)[1]
+        assert not (got & start).any()  # no ghost where he stood at the start
+        assert (got & person).sum() / (got | person).sum() > 0.8
+        values = node._diag_values()
+        assert values['background'] == 'rolling' and values['background_frames'] == 5
     finally:
         node.destroy_node()
 
