@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import difflib
+
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -56,7 +58,17 @@ def _spec_names(node: str) -> set[str]:
 
 
 def check_node_params(params: dict[str, dict], *, source: str) -> None:
-    """Refuse a parameter that a gait node does not have (a typo would otherwise be ignored), naming the nearest."""
+    """Refuse a parameter that a gait node does not have (a typo would otherwise be ignored), naming the nearest.
+
+    Sections of other nodes are allowed (one file may configure a whole launch), but a section whose name is
+    close to a gait node's is taken for a misspelling of it and refused.
+    """
+    for name in params:
+        if name not in NODE_PARAMS:
+            near = difflib.get_close_matches(name, list(NODE_PARAMS), n=1, cutoff=0.8)
+            if near:
+                msg = f"unknown node '{name}' in {source}: did you mean '{near[0]}'?"
+                raise ConfigError(msg)
     for node in NODE_PARAMS:
         check_keys(node_param_names(node), params.get(node, {}), where=f'{source} ({node})')
 

@@ -64,3 +64,11 @@ def test_process_exits_2_with_the_message_and_writes_nothing(tmp_path, capsys):
     assert ("process: error: unknown parameter 'min_distnace_px' in gait.yaml (gait_tracker): "
             "did you mean 'min_distance_px'?") in err
     assert not out.exists()
+
+
+def test_misspelt_node_section_is_refused_and_other_nodes_are_allowed(tmp_path):
+    p = write_params(tmp_path / 'gait.yaml', 'gait_trackr', ['head_fraction: 0.3'])
+    with pytest.raises(ConfigError, match=re.escape("unknown node 'gait_trackr' in gait.yaml: did you mean 'gait_tracker'?")):
+        load_params(p)
+    other = write_params(tmp_path / 'other.yaml', 'robot_state_publisher', ['publish_frequency: 30.0'])
+    assert load_params(other)['robot_state_publisher'] == {'publish_frequency': 30.0}
