@@ -224,7 +224,7 @@ def test_each_node_logs_one_start_up_line_with_its_topics_qos_parameters_and_par
         assert re.search(r"^\[WARN\] .*unknown parameter 'input_qso'.*did you mean 'input_qos'", texts[exe], re.M), exe
     assert "'camera_height_m'" in texts['tracker'] and "'camera_height_m'" not in texts['fitter']
     assert 'mode=keyframe' in texts['fitter'] and 'max_backlog_frames=30' in texts['tracker']
-    assert 'background: running model' in texts['segmenter']
+    assert 'background_video=; background: ' in texts['segmenter']  # no clip: which model it uses instead
 
 
 def test_pipeline_refuses_the_same_values():
