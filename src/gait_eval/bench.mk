@@ -29,3 +29,10 @@ distclean-bench:
 .PHONY: bench-fitting
 bench-fitting: setup
 	$(RUN) python -m gait_eval.bench_fitting
+
+# `make bench-segmentation`: key-frame F1 and RQI of the CASIA-B 001 walks imported with a brightened, darkened or
+# colour-shifted background clip and with none, against the unperturbed import; DAVIS lucia mask IoU
+# -> docs/segmentation.md
+.PHONY: bench-segmentation
+bench-segmentation: setup
+	$(RUN) python -m gait_eval.bench_segmentation

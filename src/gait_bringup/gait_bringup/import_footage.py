@@ -43,7 +43,7 @@ import numpy as np
 from gait_common import names
 from gait_common.camera import CameraModel
 from gait_common.errors import ConfigError, GaitError, ImageError
-from gait_tracker.segmentation import MaskQuality
+from gait_tracker.segmentation import MASK_FILES, MaskQuality
 
 #: First stamp of imported bags (s since the epoch), as make_bag's: fixed, so an import is reproducible.
 START_S = 1_765_000_000
@@ -249,7 +249,7 @@ class ImportSummary:
     #: Smallest and largest per-channel (B, G, R) gain of the frames against the background.
     gain_range: tuple[tuple[float, float, float], tuple[float, float, float]] | None = None
     quality: MaskQuality | None = None
-    #: What looks wrong with the masks and what to try (empty when they look plausible).
+    #: What looks wrong with the masks, the last item what to try (empty when they look plausible).
     warnings: list[str] = field(default_factory=list)
     counts: dict[str, int] = field(default_factory=dict)
     first_stamp_ns: int = 0
@@ -403,8 +403,12 @@ def import_footage(source, output, *, masks=None, background=None, fps: float | 
         g = np.asarray(gains)
         summary.gain_range = (tuple(g.min(axis=0).tolist()), tuple(g.max(axis=0).tolist()))
     summary.quality = quality
-    shift = segmenter.background.camera_shift_px if segmenter is not None and segmenter.background else None
-    summary.warnings = quality.warnings(segmented=segmenter is not None, camera_shift_px=shift)
+    if segmenter is None:
+        summary.warnings = quality.warnings(source=MASK_FILES)
+    else:
+        bg = segmenter.background
+        summary.warnings = quality.warnings(source=segmenter.source,
+                                            camera_shift_px=bg.camera_shift_px if bg is not None else None)
     return summary
 
 
@@ -432,8 +436,10 @@ def main(argv=None) -> int:
     for line in summary.lines():
         print(line)
     print(f'output:       {args.output}')
-    for text in summary.warnings:
-        print(f'import: warning: the masks look wrong: {text}', file=sys.stderr)
+    if summary.warnings:
+        *problems, advice = summary.warnings
+        print(f'import: warning: the masks look wrong: {"; ".join(problems)}', file=sys.stderr)
+        print(f'import: warning: {advice}', file=sys.stderr)
     return 0
 
 

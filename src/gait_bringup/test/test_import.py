@@ -140,7 +140,8 @@ def test_masks_that_look_wrong_are_reported_with_what_to_try(tmp_path, capsys):
     out, err = capsys.readouterr()
     assert 'one person-sized blob in 0/8 frames' in out
     assert 'import: warning: the masks look wrong: the masks cover' in err
-    assert '--background' in err and '--masks' in err
+    assert 'import: warning: what to try: the --background clip must show the same place' in err
+    assert '--masks' in err
     # A good import prints no warning.
     good, _ = _video(tmp_path / 'empty.avi', 10, person=False)
     assert main([str(video), '--background', str(good), '-o', str(tmp_path / 'bag2')]) == 0
@@ -157,7 +158,7 @@ def test_mask_files_that_look_wrong_are_reported(tmp_path):
         cv2.imwrite(str(tmp_path / 'masks' / f'{i:05d}.png'), m)
     s = import_footage(frames, tmp_path / 'bag', masks=tmp_path / 'masks')
     assert s.quality.one_person == 0 and s.quality.mean_area_fraction > 0.5
-    assert s.warnings and all('check the mask files' in w for w in s.warnings)
+    assert 'cover 58 %' in s.warnings[0] and s.warnings[-1].startswith('what to try: check the mask files')
 
 
 def test_image_dir_with_masks_matched_by_name(tmp_path):

@@ -38,6 +38,7 @@ from gait_common import names
 from gait_eval import sysinfo
 from gait_eval.bench_keyframes import CASIA_WALKS, LABELS, ROOT, Labels, match_events, prf, read_labels
 from gait_eval.paths import data_root
+from gait_tracker.segmentation import PERSON_MIN_FRACTION
 
 #: (name, per-channel B, G, R gain of the empty-room clip, or None = no clip; description).
 SETTINGS = (
@@ -89,12 +90,19 @@ def mask_iou(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.count_nonzero(a & b) / u) if u else math.nan
 
 
-def iou_stats(masks: list[np.ndarray], reference: list[np.ndarray]) -> tuple[float, float, int]:
-    """(mean, min, n) IoU over the frames in which either mask is non-empty ((nan, nan, 0) when none)."""
+def iou_stats(masks: list[np.ndarray], reference: list[np.ndarray], *,
+              min_fraction: float = PERSON_MIN_FRACTION) -> tuple[float, float, int]:
+    """(mean, min, n) IoU over the frames in which either mask covers at least ``min_fraction`` of the frame.
+
+    The default is the quality report's person size: frames with only a sliver of the person (entering or
+    leaving the image, a few hundred pixels at the segmenter's size limit) do not count. (nan, nan, 0) when
+    no frame qualifies.
+    """
     if len(masks) != len(reference):
         msg = f'{len(masks)} masks against {len(reference)} reference masks'
         raise ValueError(msg)
-    v = [x for x in (mask_iou(a, b) for a, b in zip(masks, reference, strict=True)) if not math.isnan(x)]
+    v = [mask_iou(a, b) for a, b in zip(masks, reference, strict=True)
+         if max(np.count_nonzero(a), np.count_nonzero(b)) >= min_fraction * a.size and (a.any() or b.any())]
     return (float(np.mean(v)), float(np.min(v)), len(v)) if v else (math.nan, math.nan, 0)
 
 
@@ -316,9 +324,11 @@ def write_report(path: Path, runs: list[Run], davis: Davis | None, other: Run | 
              '## CASIA-B 001: a background clip from another session, or none', '',
              f'Key-frame F1 at +-{TOL} frames against the labels; RQI = mean over the fitted frames; dRQI = against',
              'the reference import of the same walk; IoU = masks against the reference import\'s, over the frames',
-             'where either is non-empty; one-blob = frames with exactly one person-sized blob, of the frames with a',
-             'mask; area = mean mask area over the frames with a mask. Targets: F1 1.00 on every walk, mean RQI',
-             f'within {TARGET_RQI_DIFF} of the reference import.', '',
+             f'where either covers at least {100 * PERSON_MIN_FRACTION:.1f} % of the frame (a person, not a sliver of',
+             'one at the image border); one-blob = frames with exactly one person-sized blob, of the frames with',
+             'a mask; area = mean mask area over the frames with a mask; warned = walks for which `import` warned',
+             f'that the masks look wrong. Targets: F1 1.00 on every walk, mean RQI within {TARGET_RQI_DIFF} of the',
+             'reference import (here: on every walk; "met on the mean" when only the mean over the walks is).', '',
              '| setting | walks | F1 = 1.00 | F1 min | mean RQI | mean dRQI | max abs dRQI | mean IoU | warned | target |',
              '|---|---|---|---|---|---|---|---|---|---|']
     for name in [n for n, _, _ in SETTINGS] + [CONTROL]:
@@ -335,6 +345,12 @@ def write_report(path: Path, runs: list[Run], davis: Davis | None, other: Run | 
         lines.append(f'| {name}: {desc[name]} | {s["walks"]} | {n_ok}/{s["walks"]} | {_fmt(float(np.nanmin(s["f1"])), ".2f")} | '
                      f'{_fmt(float(np.nanmean(s["rqi"])))} | {_fmt(s["mean_drqi"], "+.3f")} | {_fmt(s["max_abs_drqi"])} | '
                      f'{_fmt(float(np.nanmean(s["iou"])))} | {s["warned"]} | {met} |')
+    ctrl = summ.get(CONTROL)
+    if ctrl is not None:
+        lines += ['', f'The control row changes the reference masks at random, by more than any setting does (mean IoU '
+                  f'{float(np.nanmean(ctrl["iou"])):.3f}); its RQI moves by up to {ctrl["max_abs_drqi"]:.3f} on a walk. RQI '
+                  'differences of that size are the fitter\'s response to any small change of its masks, not a sign '
+                  'that the segmentation failed.']
     lines += ['', 'Per walk:', '',
               '| walk | setting | F1 +-2 | key frames | fitted | RQI | dRQI | IoU mean (min) | one-blob | area | '
               'gain B, G, R (min..max) | warnings |',
@@ -363,8 +379,10 @@ def write_report(path: Path, runs: list[Run], davis: Davis | None, other: Run | 
     lines += ['', '## Another subject with subject 001\'s empty-room clip', '']
     if other is None:
         lines.append(f'Not measured: `casia_b_090/002-nm-01-090.avi` is not in {data} (the data folder holds subject '
-                     '001 only). The bright, dark and colour settings above reproduce what made it fail: a background '
-                     'clip whose exposure and white balance differ from the walk\'s.')
+                     '001 only). The failure reported for it (masks over half the frame, nothing fitted) was put down '
+                     'to the global brightness and colour of the two recordings differing; the bright, dark and colour '
+                     'settings above make such a difference on subject 001\'s walks, with a known answer (the '
+                     'reference import).')
     else:
         gains = ', '.join(f'{a:.2f}..{b:.2f}' for a, b in zip(*other.gain_range, strict=True)) if other.gain_range else '-'
         lines += [f'`002-nm-01-090.avi` imported with `--background 001-bkgrd-090.avi`: {other.outcomes}, mean RQI '
@@ -373,9 +391,10 @@ def write_report(path: Path, runs: list[Run], davis: Davis | None, other: Run | 
                   f'{other.warnings or "none"}.']
     if timing:
         lines += ['', '## Cost', '',
-                  f'Segmentation (per frame, CPU, 320x240, mean over the walks): {timing["clip_ms"]:.2f} ms with a '
-                  f'background clip, {timing["none_ms"]:.2f} ms with the background built from the footage, which '
-                  f'takes {timing["none_bg_s"]:.2f} s per walk (wall) before the first frame.']
+                  f'Segmentation inside `import` (wall-clock per frame, 320x240, mean over the walks, on this machine '
+                  f'under the load above): {timing["clip_ms"]:.2f} ms with a background clip, {timing["none_ms"]:.2f} ms '
+                  f'with the background built from the footage, whose first pass takes {timing["none_bg_s"]:.2f} s per '
+                  'walk.']
     lines.append('')
     path.write_text('\n'.join(lines))
 

@@ -56,6 +56,12 @@ def test_mask_iou_and_stats_skip_frames_where_both_are_empty():
     mean, low, n = iou_stats([a, a, np.zeros_like(a)], [b, a, np.zeros_like(a)])
     assert (mean, low, n) == (0.75, 0.5, 2)
     assert math.isnan(iou_stats([np.zeros_like(a)], [np.zeros_like(a)])[0])
+    # Frames where neither mask reaches the person size do not count (a sliver at the border).
+    sliver = np.zeros((100, 100), bool)
+    sliver[0:2, 0:2] = True  # 0.04 % of the frame
+    person = np.zeros((100, 100), bool)
+    person[20:60, 40:60] = True
+    assert iou_stats([sliver, person], [np.zeros_like(sliver), person]) == (1.0, 1.0, 1)
     with pytest.raises(ValueError, match='2 masks against 1'):
         iou_stats([a, a], [a])
 

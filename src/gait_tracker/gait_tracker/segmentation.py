@@ -22,7 +22,8 @@ squared). Three ways to get it (:class:`Segmenter`):
   than half the buffer's span (``rolling_frames * rolling_period / 2`` frames) is absorbed.
 
 Medians are computed with a pruned Batcher sorting network of element-wise min/max over whole frames
-(:func:`temporal_median`): a few ms for 15 frames at 320x240, ~10x faster than ``np.median``.
+(:func:`temporal_median`): 3 ms for 15 frames and 8 ms for 25 at 320x240 (measured on the project's 2-core
+machine), 20-30 times less than ``np.partition`` along the time axis.
 
 Per frame (:meth:`Segmenter.step`):
 
@@ -86,6 +87,8 @@ SOURCE_NONE = 'none'
 SOURCE_CLIP = 'clip'
 SOURCE_FOOTAGE = 'footage'
 SOURCE_ROLLING = 'rolling'
+#: :meth:`MaskQuality.warnings`: the masks are the user's files, not segmented.
+MASK_FILES = 'files'
 
 #: Median absolute deviation -> standard deviation of a normal distribution.
 _MAD_TO_SIGMA = 1.4826
@@ -813,6 +816,8 @@ class MaskQuality:
     area_sum: float = 0.0
     #: Frames with a mask covering more than PERSON_MAX_FRACTION of the frame.
     too_large: int = 0
+    #: Frames with a mask smaller than PERSON_MIN_FRACTION of the frame.
+    too_small: int = 0
     #: Frames in which another person-sized blob was dropped (a second mover, a ghost).
     with_other_blob: int = 0
 
@@ -829,9 +834,14 @@ class MaskQuality:
         frac = area / (h * w)
         self.with_mask += 1
         self.area_sum += frac
-        self.too_large += frac > PERSON_MAX_FRACTION
-        self.with_other_blob += selection.other_person_sized > 0
-        self.one_person += PERSON_MIN_FRACTION <= frac <= PERSON_MAX_FRACTION and selection.other_person_sized == 0
+        if frac > PERSON_MAX_FRACTION:
+            self.too_large += 1
+        elif frac < PERSON_MIN_FRACTION:
+            self.too_small += 1
+        elif selection.other_person_sized > 0:
+            self.with_other_blob += 1
+        else:
+            self.one_person += 1
 
     @property
     def mean_area_fraction(self) -> float:
@@ -850,42 +860,49 @@ class MaskQuality:
                 f'one person-sized blob in {self.one_person}/{self.frames} frames ({pct:.0f} %; '
                 f'{100 * self.one_person_fraction:.0f} % of the frames with a mask)']
 
-    def warnings(self, *, segmented: bool = True, camera_shift_px: float | None = None) -> list[str]:
-        """What looks wrong and what to try (empty when the masks look plausible).
+    def warnings(self, *, source: str = SOURCE_CLIP, camera_shift_px: float | None = None) -> list[str]:
+        """What looks wrong, then (last item, starting ``'what to try: '``) what to do; empty when plausible.
 
-        ``segmented``: the masks come from background subtraction (else from the user's mask files);
+        ``source``: where the masks came from: SOURCE_CLIP (background from an empty-scene clip),
+        SOURCE_FOOTAGE (built from the footage), SOURCE_ROLLING, or MASK_FILES (the user's masks);
         ``camera_shift_px``: :attr:`Background.camera_shift_px` of a background built from the footage.
         """
         if self.frames == 0:
             return []
-        out = []
-        if segmented and camera_shift_px is not None and camera_shift_px > WARN_CAMERA_SHIFT_PX:  # nan: unknown
-            out.append(f'the camera seems to move (the image shifts by {camera_shift_px:.1f} px between frames): '
-                       'background subtraction needs a static camera; give masks with --masks')
-        fix = ('try --background with a clip of the empty scene from the same camera (any exposure or white '
-               'balance), or no --background (the background is then built from the footage; the camera must '
-               'not move), or give your own masks with --masks' if segmented else 'check the mask files')
+        problems = []
+        moving = source != MASK_FILES and camera_shift_px is not None and camera_shift_px > WARN_CAMERA_SHIFT_PX
+        if moving:
+            problems.append(f'the camera seems to move (the image shifts by {camera_shift_px:.1f} px between frames)')
         if self.with_mask == 0:
-            out.append(f'no frame has a person in its mask: {fix}')
-            return out
-        if self.mean_area_fraction > WARN_MEAN_AREA_FRACTION:
-            out.append(f'the masks cover {100 * self.mean_area_fraction:.0f} % of the frame on average (a person '
-                       f'rarely covers more than {100 * WARN_MEAN_AREA_FRACTION:.0f} %): the background does not '
-                       f'match the footage (other lighting, a moved or moving camera); {fix}')
-        if self.one_person_fraction < WARN_ONE_PERSON_FRACTION:
-            why = []
-            if self.too_large:
-                why.append(f'{self.too_large} too large')
-            if self.with_other_blob:
-                why.append(f'{self.with_other_blob} with a second person-sized blob (another mover, or a ghost '
-                           'of the person in the background)')
-            small = self.with_mask - self.one_person - self.too_large - self.with_other_blob
-            if small > 0:
-                why.append(f'{small} smaller than a person')
-            out.append(f'only {self.one_person} of the {self.with_mask} frames with a mask '
-                       f'({100 * self.one_person_fraction:.0f} %) hold one person-sized blob'
-                       f'{" (" + ", ".join(why) + ")" if why else ""}: {fix}')
-        return out
+            problems.append(f'none of the {self.frames} frames has a person in its mask')
+        else:
+            if self.mean_area_fraction > WARN_MEAN_AREA_FRACTION:
+                problems.append(f'the masks cover {100 * self.mean_area_fraction:.0f} % of the frame on average (a '
+                                f'person rarely covers more than {100 * WARN_MEAN_AREA_FRACTION:.0f} %)')
+            if self.one_person_fraction < WARN_ONE_PERSON_FRACTION:
+                why = [f'{n} {what}' for n, what in (
+                    (self.too_large, 'larger than a person'), (self.too_small, 'smaller than a person'),
+                    (self.with_other_blob, 'with a second person-sized blob: another mover, or a ghost of the '
+                                           'person in the background')) if n]
+                problems.append(f'only {self.one_person} of the {self.with_mask} frames with a mask '
+                                f'({100 * self.one_person_fraction:.0f} %) hold one person-sized blob'
+                                + (f' ({"; ".join(why)})' if why else ''))
+        if not problems:
+            return []
+        if source == MASK_FILES:
+            advice = ('check the mask files (non-zero = person, one PNG per frame, matched by name, else by sorted '
+                      'order)')
+        elif moving:
+            advice = 'background subtraction needs a static camera: give masks with --masks'
+        elif source == SOURCE_CLIP:
+            advice = ('the --background clip must show the same place from the same camera position (its exposure '
+                      'and white balance may differ); or leave --background out to build the background from the '
+                      'footage itself; or give masks with --masks')
+        else:
+            advice = ('a background built from the footage fails where the person stands still for most of the clip '
+                      'or the camera moves: give --background with a clip of the empty scene from the same camera '
+                      'position, or masks with --masks')
+        return [*problems, f'what to try: {advice}']
 
 
 def read_video(path: str | Path, *, max_frames: int | None = None) -> list[np.ndarray]:

@@ -12,6 +12,7 @@ from gait_common.errors import ConfigError
 from gait_tracker.segmentation import (
     BACKGROUND,
     FOREGROUND,
+    MASK_FILES,
     SHADOW,
     SOURCE_CLIP,
     SOURCE_FOOTAGE,
@@ -451,26 +452,34 @@ def test_quality_flags_masks_covering_half_the_frame():
     half = np.zeros((H, W), bool)
     half[:, : W // 2] = True
     q = _quality([half | p for p in _walk(20)])
-    assert q.one_person == 0 and q.mean_area_fraction > 0.5
-    text = ' '.join(q.warnings())
-    assert 'cover 5' in text and '--background' in text and '--masks' in text
-    assert 'only 0 of the 20 frames' in text
+    assert q.one_person == 0 and q.too_large == 20 and q.mean_area_fraction > 0.5
+    *problems, advice = q.warnings(source=SOURCE_CLIP)
+    assert 'cover 5' in problems[0]
+    assert problems[1] == 'only 0 of the 20 frames with a mask (0 %) hold one person-sized blob (20 larger than a person)'
+    assert advice.startswith('what to try: the --background clip must show the same place')
+    assert '--masks' in advice
+    assert 'empty scene' in q.warnings(source=SOURCE_FOOTAGE)[-1]
 
 
 def test_quality_flags_a_ghost_beside_the_person():
     ghost = _person(30)
     q = _quality([ghost | p for p in _walk(20, x0=70.0)])
-    assert q.with_other_blob == 20
-    (text,) = q.warnings()
-    assert 'second person-sized blob' in text and 'ghost' in text
+    assert q.with_other_blob == 20 and q.one_person == 0
+    problem, advice = q.warnings(source=SOURCE_FOOTAGE)
+    assert 'second person-sized blob' in problem and 'ghost' in problem
+    assert advice.startswith('what to try: ')
 
 
 def test_quality_flags_no_person_and_a_moving_camera():
-    assert 'no frame has a person' in _quality([EMPTY] * 5).warnings()[0]
+    assert 'none of the 5 frames has a person' in _quality([EMPTY] * 5).warnings()[0]
     q = _quality(_walk(10))
-    assert q.warnings() == [] and q.warnings(camera_shift_px=0.3) == []
-    assert 'camera seems to move' in q.warnings(camera_shift_px=4.0)[0]
-    assert 'check the mask files' in _quality([EMPTY] * 5).warnings(segmented=False)[0]
+    assert q.warnings() == [] and q.warnings(source=SOURCE_FOOTAGE, camera_shift_px=0.3) == []
+    assert q.warnings(source=SOURCE_FOOTAGE, camera_shift_px=math.nan) == []  # unknown: no claim
+    problem, advice = q.warnings(source=SOURCE_FOOTAGE, camera_shift_px=4.0)
+    assert 'camera seems to move (the image shifts by 4.0 px' in problem
+    assert advice == 'what to try: background subtraction needs a static camera: give masks with --masks'
+    assert 'check the mask files' in _quality([EMPTY] * 5).warnings(source=MASK_FILES)[-1]
+    assert _quality(_walk(10)).warnings(source=MASK_FILES, camera_shift_px=4.0) == []
 
 
 # --------------------------------------------------------------------------------------------------------------
