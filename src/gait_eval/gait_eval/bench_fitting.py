@@ -12,6 +12,9 @@ own, in-process: :func:`gait_bringup.import_footage.import_footage`) into an inp
 
 - ``prior_true``: the normative curves (every factor 1, offset 0) at the phase of the true key frames, no
   fitting, no image: what the unscaled prior scores when its timing is perfect;
+- ``prior_contact``: the same with the phase from the true initial contacts (the first frame of each
+  double-support interval, where the truth has it): the normative curves' phase 0 is the initial contact, a
+  frame or two before the key frame (maximal ankle separation), and the prior is sensitive to that shift;
 - ``prior``: ``process --prior-only``: the same pipeline with every factor and offset held at its prior
   (the fitter's own key frames, phase and placement);
 - ``offline``: ``process`` (the defaults: whole sequence, factors searched once);
@@ -44,6 +47,7 @@ import os
 import platform
 import shutil
 import sys
+import tempfile
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
@@ -57,8 +61,9 @@ from gait_eval.paths import data_root, workspace_root
 
 ROOT = workspace_root()
 #: Rows in report order, and their labels.
-ROWS = ('prior_true', 'prior', 'offline', 'live', 'per_frame')
-LABELS = {'prior_true': 'prior, true phase', 'prior': 'prior, own phase', 'offline': 'tuned offline',
+ROWS = ('prior_true', 'prior_contact', 'prior', 'offline', 'live', 'per_frame')
+LABELS = {'prior_true': 'prior, true phase', 'prior_contact': 'prior, true contacts', 'prior': 'prior, own phase',
+          'offline': 'tuned offline',
           'live': 'tuned live', 'per_frame': 'per-frame'}
 #: The ``process`` rows: keyword arguments of process_bag (``mode`` goes into the fitter's parameters).
 PROCESS_ROWS = {'prior': {'prior_only': True}, 'offline': {}, 'live': {'online': True},
@@ -94,6 +99,8 @@ class Sequence:
     #: Key-frame labels (gait_eval.bench_keyframes.Labels) of a walk without angle truth.
     labels: object | None = None
     fps: float | None = None
+    #: Keep the model masks of :func:`overlay_frames` (for the overlay plot).
+    plot: bool = False
 
     @property
     def has_angles(self) -> bool:
@@ -245,22 +252,10 @@ def per_frame_params(path: Path) -> Path:
     return path
 
 
-def masks_of_bag(in_bag: str | Path) -> list[np.ndarray]:
-    """The input bag's masks in order, as bool arrays."""
-    from rclpy.serialization import deserialize_message
-
-    from gait_bringup.bagio import read_raw, ros_message_class
-    from gait_common import names
-    from gait_common.msgconv import mask_msg_to_bool
-
-    return [mask_msg_to_bool(deserialize_message(raw, ros_message_class(t)))
-            for _, t, _, raw in read_raw(in_bag, topics=['/' + names.TOPIC_MASK])]
-
-
 def labelled_score(out: fit_score.FitOutput, lab) -> dict:
     """IoU and key-frame scores of a walk with key-frame labels only (``bench_keyframes.Labels``: the person is
     in view over ``first..last``)."""
-    fitted = sorted(i for i, s in out.statuses.items() if s.outcome == 0)
+    fitted = sorted(i for i, s in out.statuses.items() if s.outcome == fit_score.OUTCOME_FITTED)
     in_view = [i for i in fitted if lab.first <= i <= lab.last]
     res = {'frames': lab.last - lab.first + 1, 'fitted': len(in_view), 'fitted_all': len(fitted),
            'iou': float(np.mean([out.ious.get(i, 0.0) for i in range(lab.first, lab.last + 1)])),
@@ -288,13 +283,15 @@ def run_row(seq: Sequence, row: str, prep: dict, work: Path) -> dict:
         msg = f'{seq.name}/{row}: reading the input bag failed: {report.summary()} {report.errors}'
         raise RuntimeError(msg)
     if seq.has_angles:
-        gt = Path(prep['folder']) / 'gt.json'
-        out = fit_score.read_output(out_bag, fit_score.load_masks(Path(prep['folder']) / 'masks'))
-        res = fit_score.score_output(out, fit_score.load_ground_truth(gt))
-        person = fit_score.load_ground_truth(gt).person_frames
-        res['angles'] = np.array([out.poses[i][4:] if i in out.poses else np.full(8, np.nan) for i in person])
+        gt = fit_score.load_ground_truth(Path(prep['folder']) / 'gt.json')
+        keep = set(overlay_frames(gt)) if seq.plot and row in PLOT_ROWS else set()
+        out = fit_score.read_output(out_bag, fit_score.load_masks(Path(prep['folder']) / 'masks'), keep_masks=keep)
+        res = fit_score.score_output(out, gt)
+        res['angles'] = np.array([out.poses[i][4:] if i in out.poses else np.full(8, np.nan) for i in gt.person_frames])
+        if keep:
+            res['overlay_masks'] = out.model_masks
     else:
-        out = fit_score.read_output(out_bag, masks_of_bag(prep['in_bag']))
+        out = fit_score.read_output(out_bag, fit_score.masks_of_bag(prep['in_bag']))
         res = labelled_score(out, seq.labels)
     n = max(summary.frames_in, 1)
     t = summary.stage_cpu_s
@@ -317,36 +314,50 @@ def _row_job(seq: Sequence, row: str, prep: dict, work: str) -> tuple[str, str, 
 # Driving the runs
 
 
-def run_all(seqs: list[Sequence], *, rows: tuple[str, ...], work: Path, jobs: int = 2, log=print) -> dict:
-    """Prepare every sequence and run every row; ``{name: {'prep': ..., 'rows': {row: score}}}``."""
+def run_all(seqs: list[Sequence], *, rows: tuple[str, ...], work: Path, jobs: int = 2,
+            log=print) -> tuple[dict, list[str]]:
+    """Prepare every sequence and run every row: ``({name: {'prep': ..., 'rows': {row: score}}}, failures)``.
+
+    A failing import or run is logged and listed in ``failures``; the other runs go on.
+    """
     results: dict[str, dict] = {s.name: {'rows': {}} for s in seqs}
+    failures: list[str] = []
     by_name = {s.name: s for s in seqs}
     proc_rows = [r for r in rows if r in PROCESS_ROWS]
     # Costliest first, so the two workers end together.
     order = sorted(proc_rows, key=lambda r: ('per_frame', 'live', 'offline', 'prior').index(r))
     ctx = get_context('spawn')
     with ProcessPoolExecutor(max_workers=max(1, jobs), mp_context=ctx) as pool:
-        pending = {pool.submit(_prepare_job, s, str(work)) for s in seqs}
+        pending = {pool.submit(_prepare_job, s, str(work)): (s.name, 'import') for s in seqs}
         while pending:
             fut = next(as_completed(pending))
-            pending.remove(fut)
-            res = fut.result()
+            what = pending.pop(fut)
+            try:
+                res = fut.result()
+            except Exception as err:  # noqa: BLE001 - reported with the run it belongs to; the others go on
+                failures.append(f'{what[0]} {what[1]}: {type(err).__name__}: {err}')
+                log(f'!! {what[0]} {what[1]} failed: {type(err).__name__}: {err}')
+                continue
             if len(res) == 2:  # a prepared sequence: queue its rows
                 name, prep = res
                 results[name]['prep'] = prep
                 log(f'-- {name}: imported {prep["frames"]} frames ({prep["width"]}x{prep["height"]})')
-                pending |= {pool.submit(_row_job, by_name[name], r, prep, str(work)) for r in order}
+                for r in order:
+                    pending[pool.submit(_row_job, by_name[name], r, prep, str(work))] = (name, r)
             else:
                 name, row, score = res
                 results[name]['rows'][row] = score
                 log(f'   {name:22s} {row:10s} ' + row_text(score))
     for s in seqs:
-        if 'prior_true' in rows and s.has_angles:
-            gt = fit_score.load_ground_truth(Path(results[s.name]['prep']['folder']) / 'gt.json')
-            results[s.name]['rows']['prior_true'] = fit_score.prior_true_phase(gt)
-            log(f'   {s.name:22s} {"prior_true":10s} ' + row_text(results[s.name]['rows']['prior_true']))
+        if not (s.has_angles and 'prep' in results[s.name]):
+            continue
+        gt = fit_score.load_ground_truth(Path(results[s.name]['prep']['folder']) / 'gt.json')
+        for row, at in (('prior_true', 'key_frames'), ('prior_contact', 'contacts')):
+            if row in rows and (at == 'key_frames' or len(gt.initial_contacts) >= 2):
+                results[s.name]['rows'][row] = fit_score.prior_true_phase(gt, at=at)
+                log(f'   {s.name:22s} {row:10s} ' + row_text(results[s.name]['rows'][row]))
         results[s.name]['rows'] = {r: results[s.name]['rows'][r] for r in rows if r in results[s.name]['rows']}
-    return results
+    return results, failures
 
 
 def _f(v, spec: str = '.1f') -> str:
@@ -390,8 +401,13 @@ def group_means(results: dict, names: list[str], rows: tuple[str, ...]) -> dict:
     return out
 
 
+def _key(v: float) -> float:
+    """Sort key that puts NaN (a missing run) first, as the worst."""
+    return -math.inf if not math.isfinite(v) else v
+
+
 def verdicts(results: dict, mocap: list[str], dev: list[str]) -> list[tuple[str, str, str]]:
-    """(target, measured, verdict) of the issue's "done when" targets, on this run."""
+    """(target, measured, verdict) of the accuracy targets (:data:`TARGETS`), on this run."""
     T = TARGETS
     out: list[tuple[str, str, str]] = []
     if not mocap:
@@ -400,13 +416,17 @@ def verdicts(results: dict, mocap: list[str], dev: list[str]) -> list[tuple[str,
     def rows_of(n):
         return results[n]['rows']
 
+    def val(n, row, key):  # NaN for a run that is missing (failed)
+        r = rows_of(n).get(row)
+        return math.nan if r is None else (r['key_frames']['f1'] if key == 'f1' else r.get(key, math.nan))
+
     means = group_means(results, mocap, ROWS)
     for tuned in ('offline', 'live'):
         if tuned not in means or 'prior' not in means:
             continue
         for g, label in (('hip_knee', 'hip+knee'), ('shoulder_elbow', 'shoulder+elbow')):
-            diffs = [(n, rows_of(n)[tuned][g] - rows_of(n)['prior'][g]) for n in mocap
-                     if math.isfinite(rows_of(n)[tuned][g]) and math.isfinite(rows_of(n)['prior'][g])]
+            diffs = [(n, val(n, tuned, g) - val(n, 'prior', g)) for n in mocap
+                     if math.isfinite(val(n, tuned, g) - val(n, 'prior', g))]
             worst = max(diffs, key=lambda d: d[1]) if diffs else None
             bad = [n for n, d in diffs if d > T['no_worse_deg']]
             mt, mp = means[tuned][g], means['prior'][g]
@@ -419,7 +439,7 @@ def verdicts(results: dict, mocap: list[str], dev: list[str]) -> list[tuple[str,
         for g, label, mean_t, each_t in (('hip_knee', 'hip+knee', T['hip_knee_mean'], T['hip_knee_each']),
                                          ('shoulder_elbow', 'shoulder+elbow', T['shoulder_elbow_mean'],
                                           T['shoulder_elbow_each'])):
-            vals = [(n, rows_of(n)[tuned][g]) for n in mocap if math.isfinite(rows_of(n)[tuned][g])]
+            vals = [(n, val(n, tuned, g)) for n in mocap if math.isfinite(val(n, tuned, g))]
             m = means[tuned][g]
             over = [n for n, v in vals if v > each_t]
             worst = max(vals, key=lambda x: x[1]) if vals else ('', math.nan)
@@ -428,19 +448,19 @@ def verdicts(results: dict, mocap: list[str], dev: list[str]) -> list[tuple[str,
                         'holds' if m <= mean_t and not over else
                         'misses (' + ', '.join(([f'mean {m - mean_t:+.1f}'] if m > mean_t else [])
                                                + [f'{n} {v:.1f}' for n, v in vals if v > each_t]) + ')'))
-        ious = [(n, rows_of(n)[tuned]['iou']) for n in mocap]
+        ious = [(n, val(n, tuned, 'iou')) for n in mocap]
         low = [(n, v) for n, v in ious if not v >= T['iou']]
         out.append((f'{LABELS[tuned]} model IoU >= {T["iou"]:.2f} on every sequence',
-                    f'mean {_f(means[tuned]["iou"], ".3f")}; lowest {min(ious, key=lambda x: x[1])[0]} '
-                    f'{_f(min(v for _, v in ious), ".3f")}',
+                    f'mean {_f(means[tuned]["iou"], ".3f")}; lowest '
+                    + ' '.join(f'{n} {_f(v, ".3f")}' for n, v in [min(ious, key=lambda x: _key(x[1]))]),
                     'holds' if not low else f'misses on {len(low)} of {len(ious)}'))
-    f1 = [(n, rows_of(n)['offline']['key_frames']['f1']) for n in mocap if 'offline' in rows_of(n)]
+    f1 = [(n, val(n, 'offline', 'f1')) for n in mocap]
     if f1:
         low = [(n, v) for n, v in f1 if not v >= T['f1']]
         out.append((f'key-frame F1(+-2) >= {T["f1"]:.2f} on every sequence',
                     ', '.join(f'{n} {_f(v, ".2f")}' for n, v in f1),
                     'holds' if not low else 'misses (' + ', '.join(f'{n} {v:.2f}' for n, v in low) + ')'))
-    dev_f1 = [(n, rows_of(n)['offline']['key_frames']['f1']) for n in dev if 'offline' in rows_of(n)]
+    dev_f1 = [(n, val(n, 'offline', 'f1')) for n in dev]
     if dev_f1:
         low = [(n, v) for n, v in dev_f1 if not v >= T['dev_f1']]
         out.append((f'CASIA-B / DAVIS dev walks: key-frame F1(+-2) = {T["dev_f1"]:.2f} on every walk',
@@ -509,36 +529,25 @@ def curve_plot(results: dict, name: str, path: Path, rows=('prior', 'offline', '
     cv2.imwrite(str(path), np.vstack([legend, grid]))
 
 
-def overlay_plot(results: dict, name: str, path: Path, rows=('prior', 'offline'), n: int = 5) -> None:
-    """Model outlines of ``rows`` over ``n`` frames of a rendered sequence (our own render)."""
-    import cv2
-    from rclpy.serialization import deserialize_message
+#: Rows whose model outlines the overlay plot shows.
+PLOT_ROWS = ('prior', 'offline')
 
-    from gait_bringup.bagio import read_raw, ros_message_class
-    from gait_common import names
-    from gait_common.msgconv import mask_msg_to_bool
+
+def overlay_frames(gt: fit_score.GroundTruth, n: int = 5) -> list[int]:
+    """``n`` person frames spread over the last 70 % of a sequence (after the first key frames)."""
+    person = list(gt.person_frames)
+    return sorted({person[int(round(x))] for x in np.linspace(len(person) * 0.3, len(person) - 1, n)})
+
+
+def overlay_plot(results: dict, name: str, path: Path) -> None:
+    """Model outlines of :data:`PLOT_ROWS` over :func:`overlay_frames` of a rendered sequence (our own render)."""
+    import cv2
 
     folder = Path(results[name]['prep']['folder'])
-    gt = fit_score.load_ground_truth(folder / 'gt.json')
-    person = list(gt.person_frames)
-    frames = [person[int(round(x))] for x in np.linspace(len(person) * 0.3, len(person) - 1, n)]
+    frames = overlay_frames(fit_score.load_ground_truth(folder / 'gt.json'))
     colours = {'prior': (200, 80, 200), 'offline': (40, 200, 40), 'live': (200, 140, 0), 'per_frame': (0, 140, 255)}
-    outlines: dict[str, dict[int, np.ndarray]] = {}
-    for r in rows:
-        res = results[name]['rows'].get(r)
-        if res is None:
-            continue
-        statuses = {}
-        masks = {}
-        for topic, t, _, raw in read_raw(res['out_bag'], topics=['/' + names.TOPIC_STATUS, '/' + names.TOPIC_MODEL_MASK]):
-            msg = deserialize_message(raw, ros_message_class(t))
-            stamp = int(msg.header.stamp.sec) * 10 ** 9 + int(msg.header.stamp.nanosec)
-            if topic.lstrip('/') == names.TOPIC_STATUS:
-                statuses[stamp] = int(msg.frame_index)
-            else:
-                masks[stamp] = msg
-        outlines[r] = {statuses[s]: mask_msg_to_bool(m) for s, m in masks.items()
-                       if s in statuses and statuses[s] in frames}
+    outlines = {r: results[name]['rows'][r]['overlay_masks'] for r in PLOT_ROWS
+                if 'overlay_masks' in results[name]['rows'].get(r, {})}
     tiles = []
     sil = {i: cv2.imread(str(folder / 'masks' / f'{i:05d}.png'), cv2.IMREAD_GRAYSCALE) > 127 for i in frames}
     rows_any = np.flatnonzero(np.any([m.any(axis=1) for m in sil.values()], axis=0))
@@ -610,7 +619,7 @@ def _angle_tables(results: dict, names: list[str], rows: tuple[str, ...], *, mea
     cols = [r for r in rows if any(r in results[n]['rows'] for n in names)]
     for key, title in (('hip_knee', 'hip+knee RMSE (deg)'), ('shoulder_elbow', 'shoulder+elbow RMSE (deg)'),
                        ('iou', 'model IoU'), ('f1', 'key-frame F1 (+-2)')):
-        use = [c for c in cols if c != 'prior_true' or key in ('hip_knee', 'shoulder_elbow')]
+        use = [c for c in cols if c not in ('prior_true', 'prior_contact') or key in ('hip_knee', 'shoulder_elbow')]
         L += [f'**{title}**', '', '| sequence | ' + ' | '.join(LABELS[c] for c in use) + ' |',
               '|---|' + '---|' * len(use)]
         for n in names:
@@ -733,6 +742,10 @@ def write_markdown(path: Path, results: dict, seqs: list[Sequence], *, rows: tup
           '(`python -m gait_eval.fit_score OUT_BAG GT_JSON`). Rows:', '',
           '- **prior, true phase**: the normative curves (every factor 1, offset 0) at the phase given by the true '
           'key frames, no fitting and no image: the untuned prior with perfect timing;',
+          '- **prior, true contacts**: the same at the phase given by the true initial contacts (first frame of each '
+          'double-support interval), where the truth has them. The normative curves\' phase 0 is the initial '
+          'contact, a frame or two before the key frame (maximal ankle separation); the difference between the two '
+          'rows shows how much a frame of timing is worth. The fitter\'s own phase shift can beat both;',
           '- **prior, own phase**: `process --prior-only` (kappa, knee, shoulder, elbow and width factors 1, shoulder '
           'offset 0; the fitter\'s own key frames, phase, placement and height);',
           '- **tuned offline**: `process` (the defaults: the whole sequence, factors searched once);',
@@ -758,7 +771,8 @@ def write_markdown(path: Path, results: dict, seqs: list[Sequence], *, rows: tup
           'limbs darker, a textured wall and tiled floor, Gaussian noise (sigma 2), 640x480, f = 600 px, 30 fps. '
           'The synthetic row is drawn by the fitter\'s own body and motion model: it only shows that the fitter still '
           'recovers its own model, never how it fits people.', '']
-    L += ['## Targets', '', 'On every `mocap_renders` sequence, this run:', '', '| target | measured | verdict |',
+    L += ['## Targets', '', 'Measured in this run on the `mocap_renders` sequences (the last line: the CASIA-B and '
+          'DAVIS dev walks):', '', '| target | measured | verdict |',
           '|---|---|---|']
     for t, m, v in verdicts(results, mocap, dev):
         L.append(f'| {t} | {m} | {v} |')
@@ -819,7 +833,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--jobs', type=int, default=2, help='worker processes for independent runs (default 2)')
     ap.add_argument('--data', default=None, help='walking data, read only (default: $GAIT_DATA, else ../shared/data)')
     ap.add_argument('--out', default=None, help='report folder (default docs/; --quick or --only: out/bench_fitting/)')
-    ap.add_argument('--keep', action='store_true', help='keep the imported bags and outputs in out/bench_fitting/work')
+    ap.add_argument('--keep', action='store_true',
+                    help='keep the imported bags and outputs (out/bench_fitting/work-*, printed at the end)')
     args = ap.parse_args(argv)
     t_wall = time.time()
     rows = tuple(r for r in args.rows.split(',') if r)
@@ -841,32 +856,35 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     partial = args.quick or bool(args.only)
     out = Path(args.out) if args.out else (ROOT / 'out' / 'bench_fitting' if partial else ROOT / 'docs')
-    work = ROOT / 'out' / 'bench_fitting' / 'work'
-    if work.exists():
-        shutil.rmtree(work)
-    work.mkdir(parents=True)
+    (ROOT / 'out' / 'bench_fitting').mkdir(parents=True, exist_ok=True)
+    work = Path(tempfile.mkdtemp(prefix='work-', dir=ROOT / 'out' / 'bench_fitting'))  # one per run
     machine = machine_info()
     print(f'== fitting benchmark: {len(seqs)} sequences x rows {", ".join(rows)}; {args.jobs} workers; commit '
           f'{machine["commit"]}; load {machine["loadavg"]}')
     for s in skipped:
         print(f'== skipped: {s}')
-    results = run_all(seqs, rows=rows, work=work, jobs=args.jobs)
+    own = next((s for s in seqs if s.group == 'deepmimic'), None)
+    if own is not None:
+        own.plot = True
+    results, failures = run_all(seqs, rows=rows, work=work, jobs=args.jobs)
     plots = []
     img_dir = out / 'bench'
-    own = [s.name for s in seqs if s.group == 'deepmimic' and results[s.name]['rows']]
-    if own:
-        p = img_dir / f'fitting_curves_{own[0]}.png'
-        curve_plot(results, own[0], p, rows=tuple(r for r in ('prior', 'offline', 'per_frame') if r in rows))
-        plots.append((f'{own[0]}: truth and fitted angles (right side)', os.path.relpath(p, out)))
-        p = img_dir / f'fitting_overlay_{own[0]}.png'
-        overlay_plot(results, own[0], p, rows=tuple(r for r in ('prior', 'offline') if r in rows))
-        plots.append((f'{own[0]}: model outlines over the capsule render', os.path.relpath(p, out)))
+    if own is not None and results[own.name]['rows']:
+        try:
+            p = img_dir / f'fitting_curves_{own.name}.png'
+            curve_plot(results, own.name, p, rows=tuple(r for r in ('prior', 'offline', 'per_frame') if r in rows))
+            plots.append((f'{own.name}: truth and fitted angles (right side)', os.path.relpath(p, out)))
+            p = img_dir / f'fitting_overlay_{own.name}.png'
+            overlay_plot(results, own.name, p)
+            plots.append((f'{own.name}: model outlines over the capsule render', os.path.relpath(p, out)))
+        except (KeyError, ValueError, OSError) as err:
+            failures.append(f'plots of {own.name}: {err}')
     machine['loadavg_end'] = sysinfo.loadavg()
     cmd = 'make bench-fitting' if argv is None and len(sys.argv) == 1 else \
         'python -m gait_eval.bench_fitting ' + ' '.join(argv if argv is not None else sys.argv[1:])
     md = out / 'fitting.md'
     write_markdown(md, results, seqs, rows=rows, machine=machine, command=cmd, wall_s=time.time() - t_wall,
-                   skipped=skipped, plots=plots, jobs=args.jobs)
+                   skipped=skipped + [f'failed: {f}' for f in failures], plots=plots, jobs=args.jobs)
     mocap = [s.name for s in seqs if s.group == 'mocap']
     if mocap:
         print('== mocap_renders: hip+knee / shoulder+elbow RMSE (deg)')
@@ -876,10 +894,14 @@ def main(argv: list[str] | None = None) -> int:
     dev = [s.name for s in seqs if s.group in ('casia', 'davis')]
     for t, m, v in verdicts(results, mocap, dev):
         print(f'  {t}: {m} -> {v}')
-    if not args.keep:
+    if args.keep:
+        print(f'kept the bags in {work}')
+    else:
         shutil.rmtree(work, ignore_errors=True)
+    for f in failures:
+        print(f'== failed: {f}')
     print(f'wrote {md} ({time.time() - t_wall:.0f} s wall)')
-    return 0
+    return 1 if failures else 0
 
 
 if __name__ == '__main__':

@@ -2,7 +2,8 @@
 
     python -m gait_eval.fit_score OUT_BAG GT_JSON [--json]      # or: score_process_output(out_bag, gt_json)
 
-``GT_JSON`` is the ``gt.json`` of a folder laid out as ``../shared/data/mocap_renders/`` (see its README):
+``OUT_BAG`` is a rosbag2 directory, read with the message definitions it carries. ``GT_JSON`` is the
+``gt.json`` of a folder laid out as ``../shared/data/mocap_renders/`` (see its README):
 ``person_frames``, ``key_frames`` / ``key_frames_dontcare``, ``footprints``, ``joints`` (sagittal angles in the
 JointState convention, rad) and ``masks/NNNNN.png`` beside it. ``OUT_BAG`` is what ``process`` wrote for the bag
 that ``import`` made of that folder's ``frames/`` and ``masks/`` (frames are matched by order: the imported
@@ -49,6 +50,8 @@ JOINTS = ('hip', 'knee', 'shoulder', 'elbow')
 GROUPS = {'hip_knee': ('hip', 'knee'), 'shoulder_elbow': ('shoulder', 'elbow')}
 #: Left/right pairs of column indices into LIMBS.
 _PAIRS = ((0, 1), (2, 3), (4, 5), (6, 7))
+#: gait_msgs/FrameStatus.OUTCOME_FITTED
+OUTCOME_FITTED = 0
 #: Key-frame tolerance (frames).
 KEY_FRAME_TOL = 2
 #: A true footprint is found by a published one within this many frames of its mid-stance ...
@@ -76,6 +79,16 @@ class GroundTruth:
     person_height_px: float = math.nan
     masks_dir: Path | None = None
     source: str = ''
+    #: (n_frames,) bool: both feet on the floor, when the truth has it.
+    double_support: np.ndarray | None = None
+
+    @property
+    def initial_contacts(self) -> list[int]:
+        """First frame of each double-support interval (a heel strike), except one that starts at frame 0."""
+        ds = self.double_support
+        if ds is None:
+            return []
+        return [i for i in range(1, len(ds)) if ds[i] and not ds[i - 1]]
 
     @property
     def has(self) -> dict[str, bool]:
@@ -106,12 +119,14 @@ def load_ground_truth(gt_json: str | Path) -> GroundTruth:
             angles[frames, k] = np.asarray(v, float)
     person = np.asarray(g.get('person_frames', range(n)), int)
     masks = p.parent / 'masks'
+    ds = g.get('double_support')
     return GroundTruth(name=str(g.get('name', p.parent.name)), n_frames=n, person_frames=person,
                        key_frames=[int(k) for k in g['key_frames']],
                        key_frames_dontcare=[int(k) for k in g.get('key_frames_dontcare', [])],
                        footprints=list(g.get('footprints', [])), angles=angles,
                        person_height_px=float(g.get('person_height_px', math.nan)),
-                       masks_dir=masks if masks.is_dir() else None, source=str(g.get('source', '')))
+                       masks_dir=masks if masks.is_dir() else None, source=str(g.get('source', '')),
+                       double_support=np.asarray(ds, bool) if ds is not None and len(ds) == n else None)
 
 
 def _natural(path: Path) -> list:
@@ -150,6 +165,8 @@ class FitOutput:
     key_frames: list[int] = field(default_factory=list)
     #: (peak frame index, x, y) of each published footprint
     footprints: list[tuple[int, float, float]] = field(default_factory=list)
+    #: frame index -> model mask (bool), for the frames asked for
+    model_masks: dict[int, np.ndarray] = field(default_factory=dict)
 
 
 def _stamp(msg) -> int:
@@ -162,41 +179,67 @@ def iou(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.count_nonzero(a & b) / u) if u else math.nan
 
 
-def read_output(out_bag: str | Path, masks: list[np.ndarray] | None = None) -> FitOutput:
-    """Read a ``process`` output; with ``masks`` (input masks, by frame index) the model-mask IoU of each frame."""
-    from rclpy.serialization import deserialize_message
+def _decoded(bag: str | Path, topics: list[str]):
+    """``(topic, message)`` of ``topics`` in file order, decoded with the definitions the bag carries (rosbags),
+    so a bag is read as it was written whatever the installed message packages are now."""
+    from rosbags.highlevel import AnyReader
 
-    from gait_bringup.bagio import read_raw, ros_message_class
+    want = {'/' + t.lstrip('/') for t in topics}
+    try:
+        with AnyReader([Path(bag)]) as reader:
+            conns = [c for c in reader.connections if c.topic in want]
+            for conn, _t, raw in reader.messages(connections=conns):
+                yield conn.topic.lstrip('/'), reader.deserialize(raw, conn.msgtype)
+    except Exception as err:  # noqa: BLE001 - rosbags raises several types; the message says what
+        if isinstance(err, ValueError):
+            raise
+        msg = f'cannot read bag {bag}: {err}'
+        raise ValueError(msg) from None
+
+
+def masks_of_bag(bag: str | Path, topic: str = names.TOPIC_MASK) -> list[np.ndarray]:
+    """The masks of an input bag (as ``import`` wrote them), in order, as bool arrays."""
     from gait_common.msgconv import mask_msg_to_bool
 
-    want = {'/' + t: t for t in (names.TOPIC_STATUS, names.TOPIC_JOINT_STATES, names.TOPIC_MODEL_MASK,
-                                 names.TOPIC_KEY_FRAMES, names.TOPIC_FOOTPRINTS)}
+    return [mask_msg_to_bool(m) for _, m in _decoded(bag, [topic])]
+
+
+def read_output(out_bag: str | Path, masks: list[np.ndarray] | None = None, *,
+                keep_masks: set[int] | frozenset = frozenset()) -> FitOutput:
+    """Read a ``process`` output; with ``masks`` (input masks, by frame index) the model-mask IoU of each frame.
+
+    ``keep_masks``: frame indices whose model masks are kept in :attr:`FitOutput.model_masks` (for plots).
+    """
+    from gait_common.msgconv import mask_msg_to_bool
+
     out = FitOutput()
     joints: dict[int, np.ndarray] = {}
-    model_masks: list[tuple[str, bytes]] = []  # decoded once the stamps are mapped to frame indices
-    for topic, msgtype, _t, raw in read_raw(out_bag, topics=list(want)):
-        t = want.get('/' + topic.lstrip('/'))
-        if t == names.TOPIC_MODEL_MASK:
-            if masks is not None:
-                model_masks.append((msgtype, raw))
-            continue
-        msg = deserialize_message(raw, ros_message_class(msgtype))
-        if t == names.TOPIC_STATUS:
+    model_masks = []  # matched to frame indices once every status is read
+    for topic, msg in _decoded(out_bag, [names.TOPIC_STATUS, names.TOPIC_JOINT_STATES, names.TOPIC_MODEL_MASK,
+                                         names.TOPIC_KEY_FRAMES, names.TOPIC_FOOTPRINTS]):
+        if topic == names.TOPIC_MODEL_MASK:
+            if masks is not None or keep_masks:
+                model_masks.append(msg)
+        elif topic == names.TOPIC_STATUS:
             out.statuses[int(msg.frame_index)] = msg
-        elif t == names.TOPIC_JOINT_STATES:
+        elif topic == names.TOPIC_JOINT_STATES:
             pos = dict(zip(msg.name, msg.position, strict=False))
-            joints[_stamp(msg)] = np.array([pos.get(n, math.nan) for n in names.JOINT_NAMES])
-        elif t == names.TOPIC_KEY_FRAMES:
+            joints[_stamp(msg)] = np.array([pos.get(n, math.nan) for n in names.JOINT_NAMES], float)
+        elif topic == names.TOPIC_KEY_FRAMES:
             out.key_frames.append(int(msg.frame_index))
-        elif t == names.TOPIC_FOOTPRINTS:
+        elif topic == names.TOPIC_FOOTPRINTS:
             out.footprints.append((int(msg.peak_frame_index), float(msg.image_point.x), float(msg.image_point.y)))
     index_of = {_stamp(s): i for i, s in out.statuses.items()}
     out.poses = {index_of[s]: p for s, p in joints.items() if s in index_of}
-    for msgtype, raw in model_masks:
-        msg = deserialize_message(raw, ros_message_class(msgtype))
+    for msg in model_masks:
         i = index_of.get(_stamp(msg))
-        if i is not None and i < len(masks):
-            out.ious[i] = iou(mask_msg_to_bool(msg), masks[i])
+        if i is None:
+            continue
+        m = mask_msg_to_bool(msg)
+        if masks is not None and i < len(masks):
+            out.ious[i] = iou(m, masks[i])
+        if i in keep_masks:
+            out.model_masks[i] = m
     out.key_frames.sort()
     return out
 
@@ -292,25 +335,28 @@ def match_footprints(found: list[tuple[int, float, float]], truth: list[dict], *
             'error_px': float(np.mean(errs)) if errs else math.nan}
 
 
-#: FrameStatus fields reported as factors, besides every ``*_scale`` and ``*_offset`` field.
+#: FrameStatus fields reported as factors, besides every ``*_scale`` and ``*_offset`` field and their ``*_sd``.
 _FACTOR_FIELDS = ('kappa', 'person_height_m')
 
 
 def _factor_fields(msg) -> list[str]:
-    fs = list(msg.get_fields_and_field_types())
-    return [f for f in fs if f in _FACTOR_FIELDS or f.endswith('_scale') or f.endswith('_offset')]
+    import dataclasses
+
+    fs = [f.name for f in dataclasses.fields(msg)] if dataclasses.is_dataclass(msg) else \
+        list(msg.get_fields_and_field_types())
+    return [f for f in fs if f in _FACTOR_FIELDS or f.endswith(('_scale', '_offset', '_scale_sd', '_offset_sd'))]
 
 
 def factors_of(statuses: list) -> dict[str, dict[str, float]]:
-    """{field: {'median', 'min', 'max'}} of the factor fields of fitted FrameStatus messages (offsets, rad in
-    the message, as ``<field>_deg`` in degrees)."""
+    """{field: {'median', 'min', 'max'}} of the factor fields of fitted FrameStatus messages (offsets and their
+    SDs, rad in the message, as ``<field>_deg`` in degrees)."""
     if not statuses:
         return {}
     out = {}
     for f in _factor_fields(statuses[0]):
         v = np.array([float(getattr(s, f)) for s in statuses])
         v = v[np.isfinite(v)]
-        if f.endswith('_offset'):
+        if f.endswith(('_offset', '_offset_sd')):
             f, v = f + '_deg', np.degrees(v)
         out[f] = {'median': float(np.median(v)), 'min': float(v.min()), 'max': float(v.max())} if v.size else \
             {'median': math.nan, 'min': math.nan, 'max': math.nan}
@@ -320,7 +366,7 @@ def factors_of(statuses: list) -> dict[str, dict[str, float]]:
 def score_output(out: FitOutput, gt: GroundTruth) -> dict:
     """All scores of a read ``process`` output (see the module docstring)."""
     person = [int(i) for i in gt.person_frames]
-    fitted = [i for i in person if i in out.statuses and out.statuses[i].outcome == 0 and i in out.poses]
+    fitted = [i for i in person if i in out.statuses and out.statuses[i].outcome == OUTCOME_FITTED and i in out.poses]
     pred = np.full((len(person), 8), np.nan)
     for k, i in enumerate(person):
         if i in out.poses and i in fitted:
@@ -355,13 +401,17 @@ def score_process_output(out_bag: str | Path, gt_json: str | Path, *, masks_dir:
 # The prior at the true phase (no fitting)
 
 
-def true_phase(gt: GroundTruth) -> np.ndarray:
-    """Gait phase of every frame from the true key frames: +0.5 a key frame, linear between them,
-    extrapolated with the nearest interval before the first and after the last. Which key frame has the
-    right leg leading is not known; the left/right resolution of the scoring absorbs that half cycle."""
-    k = np.asarray(sorted(gt.key_frames), float)
+def true_phase(gt: GroundTruth, *, at: str = 'key_frames') -> np.ndarray:
+    """Gait phase of every frame from the truth: +0.5 at each key frame (``at='key_frames'``) or each initial
+    contact (``at='contacts'``: the first frame of a double-support interval, the normative curves' phase 0),
+    linear between them, extrapolated with the nearest interval before the first and after the last. Which one
+    has the right leg leading is not known; the left/right resolution of the scoring absorbs that half cycle."""
+    if at not in ('key_frames', 'contacts'):
+        msg = f"at must be 'key_frames' or 'contacts', got {at!r}"
+        raise ValueError(msg)
+    k = np.asarray(sorted(gt.key_frames if at == 'key_frames' else gt.initial_contacts), float)
     if k.size < 2:
-        msg = f'{gt.name}: need at least 2 key frames for a phase, got {k.size}'
+        msg = f'{gt.name}: need at least 2 {at.replace("_", " ")} for a phase, got {k.size}'
         raise ValueError(msg)
     kp = 0.5 * np.arange(k.size)
     t = np.arange(gt.n_frames, dtype=float)
@@ -370,13 +420,13 @@ def true_phase(gt: GroundTruth) -> np.ndarray:
     return np.where(t > k[-1], kp[-1] + (t - k[-1]) * 0.5 / (k[-1] - k[-2]), ph)
 
 
-def prior_true_phase(gt: GroundTruth, motion=None) -> dict:
+def prior_true_phase(gt: GroundTruth, motion=None, *, at: str = 'key_frames') -> dict:
     """Scores of the normative curves (every factor 1, offset 0) at :func:`true_phase`: no fitting."""
     from gait_fitter.motion import MotionModel
 
     motion = motion or MotionModel.default()
     person = [int(i) for i in gt.person_frames]
-    pred = motion.angles(true_phase(gt)[person])
+    pred = motion.angles(true_phase(gt, at=at)[person])
     res = score_poses(pred, gt.angles[person])
     res.update(frames=len(person), fitted=len(person))
     return res
@@ -429,7 +479,7 @@ def _jsonable(o):
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog='fit_score', description=__doc__.splitlines()[0])
-    ap.add_argument('out_bag', help='the output of `process` (rosbag2 directory or .mcap)')
+    ap.add_argument('out_bag', help='the output of `process` (a rosbag2 directory)')
     ap.add_argument('gt_json', help='gt.json of a mocap_renders-style folder')
     ap.add_argument('--masks', default=None, help='input masks folder (default: masks/ beside gt.json)')
     ap.add_argument('--json', action='store_true', help='print the whole result as JSON')

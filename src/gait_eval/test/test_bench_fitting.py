@@ -73,12 +73,16 @@ def tiny(tmp_path_factory):
     seqs, skipped = bf.find_sequences(data)
     work = tmp_path_factory.mktemp('work')
     mine = [s for s in seqs if s.name == 'tiny-walk']
-    results = bf.run_all(mine, rows=('prior_true', 'prior', 'offline'), work=work, jobs=1, log=lambda *a: None)
-    return seqs, skipped, mine, results
+    mine[0].plot = True
+    # A sequence whose footage is missing fails on its own; the others still run.
+    broken = bf.Sequence('broken', 'casia', 'no footage', source=data / 'absent.avi')
+    results, failures = bf.run_all([*mine, broken], rows=('prior_true', 'prior', 'offline'), work=work, jobs=1,
+                                   log=lambda *a: None)
+    return seqs, skipped, mine, results, failures
 
 
 def test_sequences_found_and_absent_ones_named(tiny):
-    seqs, skipped, mine, _ = tiny
+    seqs, skipped, mine, _, _ = tiny
     assert [(s.name, s.group) for s in seqs] == [('tiny-walk', 'mocap'), ('own-synthesis', 'synthetic')]
     text = ' '.join(skipped)
     for what in ('dm-walk-jacket', 'dm-long-walk-slim', 'CASIA-B', 'DAVIS'):
@@ -86,7 +90,9 @@ def test_sequences_found_and_absent_ones_named(tiny):
 
 
 def test_rows_through_import_and_process(tiny):
-    _, _, mine, results = tiny
+    _, _, mine, results, failures = tiny
+    assert len(failures) == 1 and failures[0].startswith('broken import')
+    assert results['broken']['rows'] == {}
     rows = results['tiny-walk']['rows']
     assert list(rows) == ['prior_true', 'prior', 'offline']
     prior = rows['prior']
@@ -101,10 +107,15 @@ def test_rows_through_import_and_process(tiny):
         assert rows[r]['hip_knee'] < 8.0 and rows[r]['iou'] > 0.7, (r, rows[r]['hip_knee'], rows[r]['iou'])
         assert rows[r]['key_frames']['f1'] >= 0.8
         assert rows[r]['cpu_ms']['fitter'] > 0 and rows[r]['cpu_ms']['total'] >= rows[r]['cpu_ms']['fitter']
+    # The plotted sequence keeps the model masks of its overlay frames for the plotted rows.
+    assert sorted(rows['offline']['overlay_masks']) == bf.overlay_frames(
+        bf.fit_score.load_ground_truth(bf.Path(results['tiny-walk']['prep']['folder']) / 'gt.json'))
 
 
-def test_report(tiny, tmp_path):
-    _, skipped, mine, results = tiny
+def test_report_and_plots(tiny, tmp_path):
+    import cv2
+
+    _, skipped, mine, results, _ = tiny
     machine = bf.machine_info()
     md = bf.write_markdown(tmp_path / 'fitting.md', results, mine, rows=('prior_true', 'prior', 'offline'),
                            machine=machine, command='test', wall_s=1.0, skipped=skipped, plots=[], jobs=1)
@@ -113,3 +124,8 @@ def test_report(tiny, tmp_path):
     assert 'tuned offline never worse than the prior with its own phase' in md
     lines = bf.headline(results, ['tiny-walk'], ('prior', 'offline'))
     assert lines[1].startswith('tiny-walk') and lines[-1].startswith('mean')
+    bf.curve_plot(results, 'tiny-walk', tmp_path / 'curves.png', rows=('prior', 'offline'))
+    bf.overlay_plot(results, 'tiny-walk', tmp_path / 'overlay.png')
+    for name in ('curves.png', 'overlay.png'):
+        img = cv2.imread(str(tmp_path / name))
+        assert img is not None and img.shape[0] > 100 and img.std() > 10

@@ -127,3 +127,24 @@ def test_load_ground_truth_errors_and_missing_joints(tmp_path):
     gt = fs.load_ground_truth(_gt_file(tmp_path, a, [1, 3]))
     assert gt.has == {'hip': True, 'knee': True, 'shoulder': False, 'elbow': False}
     assert gt.masks_dir is None
+
+
+def test_phase_from_initial_contacts(tmp_path):
+    from gait_fitter.motion import MotionModel
+
+    motion = MotionModel.default()
+    n = 60
+    phase = (np.arange(n) - 4) / 34.0
+    ds = np.zeros(n, int)
+    for start in (0, 4, 21, 38, 55):  # the run at frame 0 is cut by the start: not a contact
+        ds[start:start + 3] = 1
+    keys = [5, 22, 39]  # maximal separation a frame after each contact
+    gt = fs.load_ground_truth(_gt_file(tmp_path, motion.angles(phase), keys, double_support=ds.tolist()))
+    assert gt.initial_contacts == [4, 21, 38, 55]
+    ph = fs.true_phase(gt, at='contacts')
+    assert ph[[4, 21, 38, 55]].tolist() == [0.0, 0.5, 1.0, 1.5]
+    # The curves' own phase 0 is the contact: scored there, the prior is exact; a frame later, it is not.
+    assert fs.prior_true_phase(gt, motion, at='contacts')['hip_knee'] < 1e-6
+    assert fs.prior_true_phase(gt, motion, at='key_frames')['hip_knee'] > 1.0
+    with pytest.raises(ValueError, match="'key_frames' or 'contacts'"):
+        fs.true_phase(gt, at='heel')

@@ -50,7 +50,7 @@ def _touches_border(m: np.ndarray) -> bool:
 def write_render_folder(path: str | Path, frames: Iterable[tuple[np.ndarray, np.ndarray]], camera: CameraModel, *,
                         fps: float, angles: np.ndarray, key_frames: list[int], key_frames_dontcare: list[int],
                         footprints: list[dict], name: str, source: str, key_frame_rule: str = '',
-                        arms: bool = True, jpeg_quality: int = 95) -> dict:
+                        double_support: np.ndarray | None = None, arms: bool = True, jpeg_quality: int = 95) -> dict:
     """Write frames, masks, ``camera.yaml`` and ``gt.json``; returns the ground truth written.
 
     Parameters
@@ -58,6 +58,8 @@ def write_render_folder(path: str | Path, frames: Iterable[tuple[np.ndarray, np.
     frames : iterable of (bgr (H, W, 3) uint8, mask (H, W) bool)
     angles : (N, 8) array
         Limb angles (rad) in :data:`LIMB_JOINTS` order.
+    double_support : (N,) bool array, optional
+        Both feet on the floor (written as ``double_support``, 0 / 1).
     arms : bool
         False leaves the shoulder and elbow truth out (the arms are not scored).
 
@@ -93,6 +95,8 @@ def write_render_folder(path: str | Path, frames: Iterable[tuple[np.ndarray, np.
           'person_height_px': float(np.median(heights)) if heights else math.nan,
           'key_frames': [int(k) for k in key_frames], 'key_frames_dontcare': [int(k) for k in key_frames_dontcare],
           'key_frame_rule': key_frame_rule, 'footprints': footprints, 'joints': joints,
+          **({'double_support': [int(v) for v in np.asarray(double_support, bool)]} if double_support is not None
+             else {}),
           'camera': {'fx': float(K[0, 0]), 'fy': float(K[1, 1]), 'cx': float(K[0, 2]), 'cy': float(K[1, 2]),
                      'height_m': camera.height_m, 'pitch_rad': camera.pitch_rad},
           'files': {'frames': 'frames/%05d.jpg', 'masks': 'masks/%05d.png (0 / 255)', 'camera': 'camera.yaml'}}
@@ -110,7 +114,7 @@ def write_capsule_folder(path: str | Path, cw, camera: CameraModel, *, name: str
     return write_render_folder(
         path, cr.render_capsule_frames(cw, camera, rng_seed=rng_seed, noise_sigma=noise_sigma), camera,
         fps=fps or cw.fps, angles=cw.angles, key_frames=keys, key_frames_dontcare=dontcare,
-        footprints=cr.footprints(cw, camera), name=name,
+        footprints=cr.footprints(cw, camera), name=name, double_support=cr.contacts(cw).all(axis=1),
         source=f'{cw.source} drawn by gait_sim.capsule_render',
         key_frame_rule='max ankle separation along the heading inside each double-support interval')
 

@@ -30,7 +30,7 @@ def test_folder_layout_and_person_frames(tmp_path):
     angles = np.arange(32, dtype=float).reshape(4, 8) / 100
     gt = write_render_folder(tmp_path / 'seq', frames, cam, fps=30.0, angles=angles, key_frames=[1, 2],
                              key_frames_dontcare=[0], footprints=[{'frame': 1, 'x': 5.0, 'y': 30.0, 'foot': 'l'}],
-                             name='seq', source='test', arms=False)
+                             name='seq', source='test', arms=False, double_support=np.array([1, 1, 0, 1], bool))
     d = tmp_path / 'seq'
     assert sorted(p.name for p in (d / 'frames').iterdir()) == [f'{i:05d}.jpg' for i in range(4)]
     assert np.array_equal(cv2.imread(str(d / 'masks' / '00002.png'), cv2.IMREAD_GRAYSCALE) > 127, frames[2][1])
@@ -38,6 +38,7 @@ def test_folder_layout_and_person_frames(tmp_path):
     assert on_disk == gt
     assert gt['person_frames'] == [0, 1, 2] and gt['person_height_px'] == 20.0
     assert gt['n_frames'] == 4 and gt['key_frames'] == [1, 2] and gt['key_frames_dontcare'] == [0]
+    assert gt['double_support'] == [1, 1, 0, 1]
     assert set(gt['joints']) == {'frames', *LIMB_JOINTS[:4]}  # no arm truth
     assert gt['joints']['r_knee'] == pytest.approx(angles[:, 3].tolist())
     with pytest.raises(ValueError, match='angles'):
