@@ -158,7 +158,8 @@ def _sg_coefficients(window: int, order: int) -> np.ndarray:
     h = window // 2
     t = np.arange(-h, h + 1, dtype=float)
     A = np.vander(t, order + 1, increasing=True)
-    return np.linalg.pinv(A)[0]
+    weights: np.ndarray = np.linalg.pinv(A)[0]
+    return weights
 
 
 class GaitEventDetector:
@@ -207,10 +208,11 @@ class GaitEventDetector:
         self._stamp = np.full(cap, -1, dtype=np.int64)
         # The drift slope each frame was evaluated under (candidate test of its right-hand neighbours).
         self._eval_slope = np.full(cap, np.nan)
-        self._first: int | None = None
+        # Frame indices: the last one stored (None before the first sample, which sets the other three).
         self._last: int | None = None
-        self._next_smooth: int | None = None  # next frame whose smoothed value is to be computed
-        self._next_eval: int | None = None  # next frame to be evaluated as a candidate
+        self._first = 0
+        self._next_smooth = 0  # next frame whose smoothed value is to be computed
+        self._next_eval = 0  # next frame to be evaluated as a candidate
         self._last_event: dict[str, int] = {}
         self._key_stamps: deque[int] = deque(maxlen=self.config.cadence_window + 1)
         self._key_frames: deque[int] = deque(maxlen=self.config.cadence_window + 1)
@@ -320,7 +322,7 @@ class GaitEventDetector:
         return f % self._cap
 
     def _store(self, f: int, stamp: int, y: float) -> None:
-        if self._first is None:
+        if self._last is None:
             self._first = f
             self._next_smooth = f
             self._next_eval = f
@@ -421,6 +423,7 @@ class GaitEventDetector:
         if self._slot_frame[s] == f and self._stamp[s] >= 0:
             return int(self._stamp[s])
         # Dropped frame: interpolate between the nearest known stamps.
+        assert self._last is not None  # only frames of the current sequence are asked for
         lo_f = hi_f = None
         for g in range(f - 1, f - self._cap, -1):
             sg = self._slot(g)
@@ -507,5 +510,5 @@ class GaitEventDetector:
         c2, c1, _ = np.polyfit(t[ok], zz, 2)
         if not c2 < 0:
             return F
-        vertex = -c1 / (2.0 * c2)
+        vertex = float(-c1 / (2.0 * c2))
         return F + round(min(max(vertex, -r), r))
