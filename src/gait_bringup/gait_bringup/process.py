@@ -7,7 +7,10 @@ import signal
 import sys
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
+from types import FrameType
+from typing import Any
 
 from gait_bringup.bagio import BagError, BagWriter, ReadReport, read_raw, ros_message_class
 from gait_bringup.pipeline import Pipeline, load_params
@@ -62,7 +65,7 @@ class _StopOnSigint:
 
     def __init__(self) -> None:
         self.requested = False
-        self._old = None
+        self._old: Callable[[int, FrameType | None], Any] | int | None = None  # as signal.signal returns it
 
     def _handler(self, signum, frame) -> None:
         if self.requested:
@@ -196,10 +199,10 @@ def main(argv=None) -> int:
         return 130
     for line in summary.lines():
         print(line)
-    t = summary.stage_cpu_s
     n = max(summary.frames_in, 1)
-    print(f'CPU per frame:    tracker {1000 * t.tracker / n:.2f} ms, keyframes {1000 * t.keyframes / n:.2f} ms, '
-          f'fitter {1000 * t.fitter / n:.2f} ms')
+    if (t := summary.stage_cpu_s) is not None:  # process_bag always measures them
+        print(f'CPU per frame:    tracker {1000 * t.tracker / n:.2f} ms, keyframes {1000 * t.keyframes / n:.2f} ms, '
+              f'fitter {1000 * t.fitter / n:.2f} ms')
     print(f'input:            {report.summary()}')
     for k, v in report.skipped_unknown_type.items():
         print(f'skipped:          {v} messages on {k} (not CDR or no schema)')

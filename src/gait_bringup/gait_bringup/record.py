@@ -10,8 +10,12 @@ import argparse
 import signal
 import sys
 import time
+from typing import TYPE_CHECKING
 
 from gait_bringup.bagio import BagError, BagWriter, ros_message_class
+
+if TYPE_CHECKING:
+    from rclpy.subscription import Subscription
 
 
 class Recorder:
@@ -25,7 +29,7 @@ class Recorder:
         self.wanted = ['/' + t.lstrip('/') for t in topics]
         self.types = {('/' + k.lstrip('/')): v for k, v in (types or {}).items()}
         self.qos = qos or QOS_STREAM
-        self.subs: dict[str, object] = {}
+        self.subs: dict[str, Subscription] = {}
         self.counts: dict[str, int] = {}
         self.on_message = on_message
         self.last_message = time.monotonic()
