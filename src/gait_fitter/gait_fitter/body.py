@@ -184,6 +184,8 @@ class Part:
     shape: Superquadric
     centre: tuple[float, float, float]
     axis: str = choice('up', ('up', 'forward'))
+    #: Forward pitch of the part about the segment origin (rad): the trunk lean of the upper body.
+    lean: float = ranged(0.0, -math.pi / 2, math.pi / 2)
 
     def __post_init__(self) -> None:
         validate(self)
@@ -196,6 +198,11 @@ class Part:
         else:
             T[:3, :3] = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]])
         T[:3, 3] = self.centre
+        if self.lean:
+            c, s = math.cos(self.lean), math.sin(self.lean)
+            R = np.eye(4)
+            R[:3, :3] = [[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]]
+            T = R @ T
         return T
 
 
@@ -257,6 +264,8 @@ class BodyShape:
     neck_m: float = field(metadata=limits(0.0, lo_open=True))
     head_m: float = field(metadata=limits(0.0, lo_open=True))
     parts: tuple[Part, ...] = field(repr=False)
+    #: Forward lean of the upper body about the hip line (rad): thorax, neck, head and the shoulder joints.
+    trunk_lean_rad: float = ranged(0.0, -math.pi / 2, math.pi / 2)
 
     def __post_init__(self) -> None:
         validate(self)
@@ -290,7 +299,9 @@ class BodyShape:
         return self.parts[PART_NAMES.index(name)]
 
     @classmethod
-    def from_height(cls, height_m: float = 1.75, *, width_scale: float = 1.0) -> BodyShape:
+    def from_height(cls, height_m: float = 1.75, *, width_scale: float = 1.0,
+                    girth: tuple[float, float, float] = (1.0, 1.0, 1.0), leg_scale: float = 1.0,
+                    trunk_lean_rad: float = 0.0) -> BodyShape:
         """A body of the given height with Winter's (Drillis-Contini) segment-length ratios.
 
         Parameters
@@ -300,6 +311,13 @@ class BodyShape:
         width_scale : float
             Multiplies every girth (superquadric ``a1`` and ``a3``, and the joint spacings of hips and
             shoulders are kept); lengths are unchanged. > 0.
+        girth : (3,) floats
+            Further girth factors of the torso (thorax, pelvis, neck), the arms and the legs (thighs, shanks),
+            times ``width_scale``; > 0.
+        leg_scale : float
+            Multiplies the thigh and shank lengths; the torso takes up the difference, so the height is kept. > 0.
+        trunk_lean_rad : float
+            Forward lean of the upper body (thorax, neck, head, shoulder joints) about the hip line (rad).
 
         Returns
         -------
@@ -308,11 +326,22 @@ class BodyShape:
         if not (math.isfinite(height_m) and height_m > 0):
             msg = f'height_m must be finite and > 0, got {height_m}'
             raise ValueError(msg)
-        if not (math.isfinite(width_scale) and width_scale > 0):
-            msg = f'width_scale must be finite and > 0, got {width_scale}'
+        for name, v in (('width_scale', width_scale), ('leg_scale', leg_scale), *(('girth', g) for g in girth)):
+            if not (math.isfinite(v) and v > 0):
+                msg = f'{name} must be finite and > 0, got {v}'
+                raise ValueError(msg)
+        if len(girth) != 3:
+            msg = f'girth must have 3 factors (torso, arms, legs), got {girth!r}'
             raise ValueError(msg)
         H = float(height_m)
         r = {k: v * H for k, v in _WINTER.items()}
+        if leg_scale != 1.0:  # longer legs, shorter torso: the height is kept
+            r['torso'] -= (leg_scale - 1.0) * (r['thigh'] + r['shank'])
+            r['thigh'] *= leg_scale
+            r['shank'] *= leg_scale
+            if r['torso'] <= 0:
+                msg = f'leg_scale={leg_scale} leaves no torso'
+                raise ValueError(msg)
         # Joint centres sit inside the body outline: hip joints ~ 0.55 of the hip (trochanteric) width
         # apart, shoulder joints one upper-arm radius inside the shoulder width on each side.
         hip_width = 0.55 * r['hip_width']
@@ -358,9 +387,17 @@ class BodyShape:
             parts.append(Part(f'{side}_foot', f'{side}_foot',
                               sq(ankle * 0.5, fl / 2, r['foot_width'] / 2, 0.5, 0.4, -0.2, 0.2),
                               (fl / 2 - heel, 0.0, -ankle * 0.5), axis='forward'))
-        if width_scale != 1.0:
-            parts = [replace(p, shape=p.shape.scaled_width(width_scale)) for p in parts]
+        gt, ga, gl = (float(g) for g in girth)
+        group = {'thorax': gt, 'pelvis': gt, 'neck': gt}
+        for side in ('l', 'r'):
+            group.update({f'{side}_upper_arm': ga, f'{side}_forearm': ga, f'{side}_hand': ga,
+                          f'{side}_thigh': gl, f'{side}_shank': gl})
+        if width_scale != 1.0 or (gt, ga, gl) != (1.0, 1.0, 1.0):
+            parts = [replace(p, shape=p.shape.scaled_width(width_scale * group.get(p.name, 1.0))) for p in parts]
+        if trunk_lean_rad:
+            parts = [replace(p, lean=float(trunk_lean_rad)) if p.name in ('head', 'neck', 'thorax') else p
+                     for p in parts]
         return cls(height_m=H, thigh_m=th, shank_m=sh, ankle_height_m=ankle, foot_length_m=r['foot_length'],
                    heel_m=heel, upper_arm_m=ua, forearm_m=fa, hand_m=hd, hip_width_m=hip_width,
                    shoulder_width_m=shoulder_width, torso_length_m=torso, neck_m=neck, head_m=head,
-                   parts=tuple(parts))
+                   parts=tuple(parts), trunk_lean_rad=float(trunk_lean_rad))

@@ -23,7 +23,7 @@ Chain::
     thigh    = torso    Trans(0, +-hip_width/2, 0)                       S(p_hip)
     shank    = thigh    Trans(0, 0, -thigh)                              S(-knee)     # flexion turns it back
     foot     = shank    Trans(0, 0, -shank)                              S(knee - p_hip)  # kept level
-    upper_arm= torso    Trans(0, +-shoulder_width/2, torso_length)       S(p_shoulder)
+    upper_arm= torso    Trans(shoulder_line, +-shoulder_width/2)          S(p_shoulder)  # torso_length up, leaned
     forearm  = upper_arm Trans(0, 0, -upper_arm)                         S(elbow)     # flexion turns it forward
 
 So the shank points at ``p_hip - knee`` from the downward vertical and the forearm at
@@ -118,6 +118,13 @@ class Skeleton:
         return self.points[name]
 
 
+def shoulder_line(body: BodyShape) -> tuple[float, float]:
+    """Forward (x) and up (z) position of the shoulder joints in the torso frame (m): ``torso_length_m`` above
+    the hip line, leaned forward by ``trunk_lean_rad``."""
+    a = body.trunk_lean_rad
+    return body.torso_length_m * math.sin(a), body.torso_length_m * math.cos(a)
+
+
 def _segment_transforms(P: FloatArray, body: BodyShape) -> dict[str, FloatArray]:
     J = JOINT_INDEX
     torso = trans(P[:, 0], P[:, 1], P[:, 2]) @ rot_z(P[:, 3])
@@ -130,7 +137,8 @@ def _segment_transforms(P: FloatArray, body: BodyShape) -> dict[str, FloatArray]
         foot = shank @ trans(0.0, 0.0, -body.shank_m) @ rot_sagittal(knee - hip)
         sh = P[:, J[f'{side}_p_shoulder']]
         el = P[:, J[f'{side}_elbow']]
-        upper = torso @ trans(0.0, sgn * body.shoulder_width_m / 2, body.torso_length_m) @ rot_sagittal(sh)
+        sx, sz = shoulder_line(body)
+        upper = torso @ trans(sx, sgn * body.shoulder_width_m / 2, sz) @ rot_sagittal(sh)
         fore = upper @ trans(0.0, 0.0, -body.upper_arm_m) @ rot_sagittal(el)
         segs.update({f'{side}_thigh': thigh, f'{side}_shank': shank, f'{side}_foot': foot,
                      f'{side}_upper_arm': upper, f'{side}_forearm': fore})
@@ -155,12 +163,13 @@ def segment_transforms_one(pose: FloatArray | Sequence[float], body: BodyShape) 
     torso[:3, 3] = p[0:3]
     segs = {'torso': torso}
     hw, sw = body.hip_width_m / 2, body.shoulder_width_m / 2
+    sx, sz = shoulder_line(body)
     for side, sgn, ih, ik, ish, iel in (('l', 1.0, 4, 6, 8, 10), ('r', -1.0, 5, 7, 9, 11)):
         hip, knee = p[ih], p[ik]
         thigh = torso @ _link1(hip, 0.0, sgn * hw, 0.0)
         shank = thigh @ _link1(-knee, 0.0, 0.0, -body.thigh_m)
         foot = shank @ _link1(knee - hip, 0.0, 0.0, -body.shank_m)
-        upper = torso @ _link1(p[ish], 0.0, sgn * sw, body.torso_length_m)
+        upper = torso @ _link1(p[ish], sx, sgn * sw, sz)
         fore = upper @ _link1(p[iel], 0.0, 0.0, -body.upper_arm_m)
         segs.update({f'{side}_thigh': thigh, f'{side}_shank': shank, f'{side}_foot': foot,
                      f'{side}_upper_arm': upper, f'{side}_forearm': fore})
@@ -192,8 +201,10 @@ def forward_kinematics(pose: ArrayLike, body: BodyShape) -> Skeleton:
     pts: dict[str, FloatArray] = {}
     torso = segs['torso']
     pts['root'] = torso[:, :3, 3].copy()
-    pts['neck'] = _apply(torso, (0.0, 0.0, body.torso_length_m))
-    pts['head_top'] = _apply(torso, (0.0, 0.0, body.torso_length_m + body.neck_m + body.head_m))
+    c, s = math.cos(body.trunk_lean_rad), math.sin(body.trunk_lean_rad)
+    top = body.torso_length_m + body.neck_m + body.head_m
+    pts['neck'] = _apply(torso, (body.torso_length_m * s, 0.0, body.torso_length_m * c))
+    pts['head_top'] = _apply(torso, (top * s, 0.0, top * c))
     toe = body.foot_length_m - body.heel_m
     for side in ('l', 'r'):
         th, sk, ft = segs[f'{side}_thigh'], segs[f'{side}_shank'], segs[f'{side}_foot']

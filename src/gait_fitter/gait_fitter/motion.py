@@ -139,7 +139,8 @@ class MotionModel:
 
     def angles(self, phase: np.ndarray, *, hip_scale: float | np.ndarray = 1.0, knee_scale: float | np.ndarray = 1.0,
                shoulder_scale: float | np.ndarray = 1.0, elbow_scale: float | np.ndarray = 1.0,
-               shoulder_offset: float | np.ndarray = 0.0) -> np.ndarray:
+               shoulder_offset: float | np.ndarray = 0.0, hip_offset: float | np.ndarray = 0.0,
+               knee_offset: float | np.ndarray = 0.0) -> np.ndarray:
         """The 8 limb angles at ``phase``.
 
         Parameters
@@ -151,6 +152,9 @@ class MotionModel:
         shoulder_offset : float or (N,) array
             Added to both shoulder angles after scaling (rad; not in the paper: people carry their arms
             further forward or back than the normative curve, which a factor about zero cannot follow).
+        hip_offset, knee_offset : float or (N,) array
+            Added to both hip / both knee angles after scaling (rad; not in the paper: a person's posture, e.g. the
+            stance knee kept flexed or the thighs carried further forward over the whole cycle).
 
         Returns
         -------
@@ -173,6 +177,11 @@ class MotionModel:
         if np.any(off != 0.0):
             out[..., 4] += off
             out[..., 5] += off
+        for j, o in ((0, hip_offset), (2, knee_offset)):
+            o = np.asarray(o, dtype=float)
+            if np.any(o != 0.0):
+                out[..., j] += o
+                out[..., j + 1] += o
         return out
 
     def table(self, n: int = 1000) -> np.ndarray:

@@ -16,6 +16,7 @@ import sys
 from pathlib import Path
 
 from gait_common.names import GROUND_FRAME, JOINT_NAMES
+from gait_fitter.kinematics import shoulder_line
 
 _LIMIT_ANGLE = 3.1416
 
@@ -68,7 +69,8 @@ def make_urdf(body=None) -> str:
     out.append(_joint('torso_yaw', 'continuous', 'torso_z_link', 'pelvis', axis=(0, 0, 1)))
     for side, sgn in (('l', 1.0), ('r', -1.0)):
         hip_xyz = (0.0, sgn * b.hip_width_m / 2, 0.0)
-        sh_xyz = (0.0, sgn * b.shoulder_width_m / 2, b.torso_length_m)
+        sx, sz = shoulder_line(b)
+        sh_xyz = (sx, sgn * b.shoulder_width_m / 2, sz)
         out.append(_link(f'{side}_thigh', _cylinder(b.thigh_m, 0.07, -b.thigh_m / 2), mass=8.0))
         out.append(_link(f'{side}_shank', _cylinder(b.shank_m, 0.05, -b.shank_m / 2)
                          + _box(b.foot_length_m, 0.09, b.ankle_height_m,
