@@ -2,8 +2,8 @@
 shadow removal, blob clean-up and a mask quality report.
 
 **Background model** (:class:`Background`): per pixel, a BGR mean (a temporal median) and one noise variance
-(isotropic over the channels, from the median absolute deviation, clamped to ``[min_noise, max_noise]``
-squared). Three ways to get it (:class:`Segmenter`):
+(isotropic over the channels, from the median absolute deviation; scaled by each frame's gain and clamped to
+``[min_noise, max_noise]`` squared in the frame's units). Three ways to get it (:class:`Segmenter`):
 
 - *empty-scene clip* (:meth:`Segmenter.learn_background`, e.g. CASIA-B's ``001-bkgrd-090.avi``): median
   and MAD of its frames; then frozen, so a person who slows down or stands is never absorbed;
@@ -57,7 +57,14 @@ selected person group is between ``PERSON_MIN_FRACTION`` and ``PERSON_MAX_FRACTI
 other person-sized component was dropped), and the mean mask area; :meth:`MaskQuality.warnings` says what
 looks wrong and what to try.
 
-Measured on CASIA-B 001 and DAVIS lucia by ``python -m gait_eval.bench_segmentation`` (docs/segmentation.md).
+Measured by ``python -m gait_eval.bench_segmentation`` (docs/segmentation.md): on the ten CASIA-B 001 walks an
+empty-room clip brightened or darkened by 15 % or colour-shifted gives masks at mean IoU 0.993-0.995 with the
+clip as recorded (per-channel gains 0.84-0.87 and 1.14-1.18: 1 / 1.15 and 1 / 0.85 times the walks' own
+0.97-1.00 against the clip), no clip 0.987; key-frame F1 1.00 on every walk in every setting and the walk's
+mean RQI within 0.023 of the reference import. Under DAVIS lucia's panning camera the background built from
+the footage is meaningless (IoU 0.06 with the hand masks) and the mask quality report says so. About
+3.3-3.6 ms per 320x240 frame with a clip or a footage background, 4.8 ms with a rolling one (CPU, best of five
+interleaved rounds on a loaded 2-core machine).
 
 No rclpy, no messages. :func:`read_video` is the one I/O helper (used by the node and ``import``).
 """
