@@ -471,7 +471,7 @@ class FeatureTracker:
         region = _dilate(mask, cfg.mask_dilate_px) if mask is not None else None
 
         if self._prev is not None and len(self._pts):
-            self._track(gray, region)
+            self._track(self._prev, gray, region)
         self._strength = None
 
         # Person tracks: inside the dilated mask and not static; without a mask, not static. Whether a
@@ -513,15 +513,15 @@ class FeatureTracker:
 
     # -- steps ----------------------------------------------------------------------------------------
 
-    def _track(self, gray: np.ndarray, region: np.ndarray | None) -> None:
+    def _track(self, prev: np.ndarray, gray: np.ndarray, region: np.ndarray | None) -> None:
         cfg = self.config
         h, w = gray.shape
         p0 = self._pts.reshape(-1, 1, 2).astype(np.float32)
         win = (cfg.klt_window_px, cfg.klt_window_px)
         crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, cfg.klt_iterations, 0.01)
-        p1, st1, _ = cv2.calcOpticalFlowPyrLK(self._prev, gray, p0, None, winSize=win,
+        p1, st1, _ = cv2.calcOpticalFlowPyrLK(prev, gray, p0, None, winSize=win,
                                               maxLevel=cfg.klt_levels, criteria=crit)
-        p0b, st2, _ = cv2.calcOpticalFlowPyrLK(gray, self._prev, p1, None, winSize=win,
+        p0b, st2, _ = cv2.calcOpticalFlowPyrLK(gray, prev, p1, None, winSize=win,
                                                maxLevel=cfg.klt_levels, criteria=crit)
         p1 = p1.reshape(-1, 2)
         fb = np.linalg.norm(p0b.reshape(-1, 2) - p0.reshape(-1, 2), axis=1)
@@ -617,6 +617,7 @@ class FeatureTracker:
         if person_region:
             where, per_tile, dist, tiles = region, cfg.max_corners_per_tile, cfg.min_distance_px, cfg.tiles
         else:
+            assert region is not None  # background corners are looked for only around a person mask
             where, per_tile, dist, tiles = ~region, cfg.max_background_corners, cfg.background_min_distance_px, (1, 1)
         new = select_corners(strength, where, window_px=cfg.window_px, min_singular=cfg.min_singular,
                              min_singular_abs=cfg.min_singular_abs, tiles=tiles, max_per_tile=per_tile,
