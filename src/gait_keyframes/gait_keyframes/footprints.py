@@ -157,7 +157,8 @@ def _apply_h(H: np.ndarray, pts: np.ndarray) -> np.ndarray:
     """Points through a homography; a point mapped to infinity (w = 0) comes out NaN, without a warning."""
     q = pts @ H[:, :2].T + H[:, 2]
     with np.errstate(divide='ignore', invalid='ignore'):
-        return q[:, :2] / q[:, 2:3]
+        out: np.ndarray = q[:, :2] / q[:, 2:3]
+    return out
 
 
 def _has_neighbour(a: np.ndarray, b: np.ndarray, tol: float) -> np.ndarray:
@@ -198,7 +199,8 @@ def step_lengths(footprints: list[Footprint]) -> np.ndarray:
     if len(fp) < 2:
         return np.zeros(0)
     p = np.array([f.stabilised_point for f in fp], dtype=np.float64)
-    return np.linalg.norm(np.diff(p, axis=0), axis=1)
+    d: np.ndarray = np.linalg.norm(np.diff(p, axis=0), axis=1)
+    return d
 
 
 def stride_lengths(footprints: list[Footprint]) -> np.ndarray:
@@ -207,7 +209,8 @@ def stride_lengths(footprints: list[Footprint]) -> np.ndarray:
     if len(fp) < 3:
         return np.zeros(0)
     p = np.array([f.stabilised_point for f in fp], dtype=np.float64)
-    return np.linalg.norm(p[2:] - p[:-2], axis=1)
+    d: np.ndarray = np.linalg.norm(p[2:] - p[:-2], axis=1)
+    return d
 
 
 @dataclass
@@ -301,7 +304,7 @@ class FootprintDetector:
 
     # -- internals --------------------------------------------------------------------------------
 
-    def _add_frame(self, index: int, stamp: int, mask, homography) -> None:
+    def _add_frame(self, index: int, stamp: int, mask: np.ndarray | None, homography: np.ndarray | None) -> None:
         H = np.eye(3) if homography is None else np.asarray(homography, dtype=np.float64).reshape(3, 3)
         pts = None
         if mask is not None and np.all(np.isfinite(H)):
@@ -360,6 +363,7 @@ class FootprintDetector:
             key = (float(pts[idx, 1].max()), int((frames[idx] == P).sum()), len(idx), -float(pts[idx, 0].min()))
             if best is None or key > best[0]:
                 best = (key, idx)
+        assert best is not None  # pts is not empty: there is at least one cluster
         idx = best[1]
         cp, cf = pts[idx], frames[idx]
         band = cp[:, 1] >= cp[:, 1].max() - cfg.contact_band_px
