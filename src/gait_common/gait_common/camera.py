@@ -6,6 +6,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import NDArray
 
 from gait_common.errors import ConfigError
 from gait_common.validate import limits, ranged, validate
@@ -36,13 +37,13 @@ class CameraModel:
         Downward pitch of the optical axis (rad); 0 = horizontal.
     """
 
-    K: np.ndarray
+    K: NDArray[np.float64]
     width: int = field(metadata=limits(1))
     height: int = field(metadata=limits(1))
     height_m: float = ranged(DEFAULT_CAMERA_HEIGHT_M, 0.0, lo_open=True)
     pitch_rad: float = ranged(0.0, -math.pi / 2, math.pi / 2, lo_open=True, hi_open=True)
-    R_cw: np.ndarray = field(init=False, repr=False, compare=False)
-    t_cw: np.ndarray = field(init=False, repr=False, compare=False)
+    R_cw: NDArray[np.float64] = field(init=False, repr=False, compare=False)
+    t_cw: NDArray[np.float64] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         validate(self)
@@ -81,7 +82,7 @@ class CameraModel:
 
     def to_camera(self, points_world: np.ndarray) -> np.ndarray:
         """Ground-frame points ``(..., 3)`` to camera coordinates ``(..., 3)`` (m)."""
-        p = np.asarray(points_world, dtype=float)
+        p = np.asarray(points_world, dtype=np.float64)
         return p @ self.R_cw.T + self.t_cw
 
     def project(self, points_world: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -101,16 +102,17 @@ class CameraModel:
         v = self.K[1, 1] * pc[..., 1] / zs + self.K[1, 2]
         return np.stack([u, v], axis=-1), z
 
-    def ray(self, uv: np.ndarray) -> np.ndarray:
+    def ray(self, uv: np.ndarray) -> NDArray[np.float64]:
         """Unit viewing rays ``(..., 3)`` in the ground frame through pixels ``(..., 2)``."""
-        uv = np.asarray(uv, dtype=float)
+        uv = np.asarray(uv, dtype=np.float64)
         ones = np.ones(uv.shape[:-1] + (1,))
         d_cam = np.concatenate([uv, ones], axis=-1) @ np.linalg.inv(self.K).T
         d = d_cam @ self.R_cw  # camera -> world rotation is R_cw.T; row-vector form
-        return d / np.linalg.norm(d, axis=-1, keepdims=True)
+        rays: NDArray[np.float64] = d / np.linalg.norm(d, axis=-1, keepdims=True)
+        return rays
 
     @property
-    def centre(self) -> np.ndarray:
+    def centre(self) -> NDArray[np.float64]:
         """Optical centre in the ground frame (m)."""
         return np.array([0.0, 0.0, self.height_m])
 
