@@ -59,7 +59,8 @@ SEGMENT_NAMES = (
 
 
 def _spow(x: np.ndarray, e: float) -> np.ndarray:
-    return np.sign(x) * np.abs(x) ** e
+    out: np.ndarray = np.sign(x) * np.abs(x) ** e
+    return out
 
 
 def _beta(a: float, b: float) -> float:

@@ -21,8 +21,10 @@ import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from gait_common.errors import ConfigError
 from gait_common.validate import validate
@@ -40,8 +42,8 @@ LEFT_PHASE_OFFSET = 0.5
 DATA_FILE = Path(__file__).resolve().parent / 'data' / 'normative_curves.json'
 
 
-def _basis(phase: np.ndarray, harmonics: int) -> np.ndarray:
-    p = np.asarray(phase, dtype=float)[..., None]
+def _basis(phase: ArrayLike, harmonics: int) -> NDArray[np.float64]:
+    p = np.asarray(phase, dtype=np.float64)[..., None]
     k = np.arange(1, harmonics + 1)
     w = 2 * math.pi * k * p
     out = np.empty(p.shape[:-1] + (2 * harmonics + 1,))
@@ -67,13 +69,13 @@ class MotionModel:
         Source file, checksum and conversion, as stored in the data file.
     """
 
-    coefficients: np.ndarray
+    coefficients: NDArray[np.float64]
     name: str = 'custom'
-    provenance: dict = field(default_factory=dict, compare=False, repr=False)
+    provenance: dict[str, Any] = field(default_factory=dict, compare=False, repr=False)
 
     def __post_init__(self) -> None:
         validate(self)
-        c = np.asarray(self.coefficients, dtype=float)
+        c = np.asarray(self.coefficients, dtype=np.float64)
         if c.ndim != 2 or c.shape[0] != 4 or c.shape[1] % 2 != 1:
             msg = f'MotionModel.coefficients must have shape (4, 2K + 1), got {c.shape}'
             raise ConfigError(msg)
@@ -113,9 +115,9 @@ class MotionModel:
     @property
     def harmonics(self) -> int:
         """Number of harmonics K."""
-        return (self.coefficients.shape[1] - 1) // 2
+        return int(self.coefficients.shape[1] - 1) // 2
 
-    def curves(self, phase: np.ndarray) -> np.ndarray:
+    def curves(self, phase: ArrayLike) -> NDArray[np.float64]:
         """Right-side curves at ``phase``.
 
         Parameters
@@ -130,14 +132,15 @@ class MotionModel:
         """
         return _basis(phase, self.harmonics) @ self.coefficients.T
 
-    def curve(self, name: str, phase: np.ndarray) -> np.ndarray:
+    def curve(self, name: str, phase: ArrayLike) -> NDArray[np.float64]:
         """One right-side curve (``'hip'``, ``'knee'``, ``'shoulder'`` or ``'elbow'``) at ``phase`` (rad)."""
         if name not in CURVE_NAMES:
             msg = f'curve must be one of {CURVE_NAMES}, got {name!r}'
             raise ValueError(msg)
-        return _basis(phase, self.harmonics) @ self.coefficients[CURVE_NAMES.index(name)]
+        values: NDArray[np.float64] = _basis(phase, self.harmonics) @ self.coefficients[CURVE_NAMES.index(name)]
+        return values
 
-    def angles(self, phase: np.ndarray, *, hip_scale: float | np.ndarray = 1.0, knee_scale: float | np.ndarray = 1.0,
+    def angles(self, phase: ArrayLike, *, hip_scale: float | np.ndarray = 1.0, knee_scale: float | np.ndarray = 1.0,
                shoulder_scale: float | np.ndarray = 1.0, elbow_scale: float | np.ndarray = 1.0,
                shoulder_offset: float | np.ndarray = 0.0, hip_offset: float | np.ndarray = 0.0,
                knee_offset: float | np.ndarray = 0.0) -> np.ndarray:
@@ -162,7 +165,7 @@ class MotionModel:
             ``l_p_hip, r_p_hip, l_knee, r_knee, l_p_shoulder, r_p_shoulder, l_elbow, r_elbow`` (rad),
             the order of :data:`gait_fitter.kinematics.ANGLE_NAMES`.
         """
-        p = np.asarray(phase, dtype=float)
+        p = np.asarray(phase, dtype=np.float64)
         if p.ndim > 1:
             msg = f'phase must be a scalar or have shape (N,), got {p.shape}'
             raise ValueError(msg)
@@ -177,14 +180,14 @@ class MotionModel:
         if np.any(off != 0.0):
             out[..., 4] += off
             out[..., 5] += off
-        for j, o in ((0, hip_offset), (2, knee_offset)):
-            o = np.asarray(o, dtype=float)
+        for j, offset in ((0, hip_offset), (2, knee_offset)):
+            o = np.asarray(offset, dtype=float)
             if np.any(o != 0.0):
                 out[..., j] += o
                 out[..., j + 1] += o
         return out
 
-    def table(self, n: int = 1000) -> np.ndarray:
+    def table(self, n: int = 1000) -> NDArray[np.float64]:
         """Right-side curves sampled at phases ``k / n``, ``(n, 4)`` (rad), for fast look-up."""
         return self.curves(np.arange(n) / n)
 
@@ -249,10 +252,10 @@ class MotionModel:
         return -float(step_length(self.angles(0.0, hip_scale=kappa, knee_scale=knee_scale), body))
 
 
-_CACHE: dict[Path, dict] = {}
+_CACHE: dict[Path, dict[str, Any]] = {}
 
 
-def _read(path: Path) -> dict:
+def _read(path: Path) -> dict[str, Any]:
     if path not in _CACHE:
         _CACHE[path] = json.loads(path.read_text())
     return _CACHE[path]
