@@ -374,6 +374,7 @@ def import_footage(source, output, *, masks=None, background=None, fps: float | 
                     mask = read_mask(mask_files[i], i, w, h)
                     quality.add(mask)
                 else:
+                    assert segmenter is not None  # no mask files: the segmenter was made above
                     t0 = time.perf_counter()
                     mask = segmenter.step(frame)
                     seg_time += time.perf_counter() - t0
@@ -406,9 +407,9 @@ def import_footage(source, output, *, masks=None, background=None, fps: float | 
     if segmenter is None:
         summary.warnings = quality.warnings(source=MASK_FILES)
     else:
-        bg = segmenter.background
+        model = segmenter.background
         summary.warnings = quality.warnings(source=segmenter.source,
-                                            camera_shift_px=bg.camera_shift_px if bg is not None else None)
+                                            camera_shift_px=model.camera_shift_px if model is not None else None)
     return summary
 
 

@@ -72,7 +72,7 @@ def write_perturbed_clip(src: Path, dst: Path, gains, *, fps: float = 25.0) -> i
 
     frames = read_video(src)
     h, w = frames[0].shape[:2]
-    vw = cv2.VideoWriter(str(dst), cv2.VideoWriter_fourcc(*FOURCC), fps, (w, h))
+    vw = cv2.VideoWriter(str(dst), cv2.VideoWriter.fourcc(*FOURCC), fps, (w, h))
     if not vw.isOpened():
         msg = f'OpenCV cannot write {FOURCC} video to {dst}'
         raise RuntimeError(msg)
@@ -255,8 +255,13 @@ def bench_davis(data: Path, workdir: Path) -> Davis | None:
     if not (lucia / 'JPEGImages').is_dir() or not (lucia / 'Annotations').is_dir():
         return None
     r = run_once('davis_lucia', 'none', lucia / 'JPEGImages', None, background=None, workdir=workdir, process=False)
-    files = sorted((lucia / 'Annotations').glob('*.png'))
-    truth = [cv2.imread(str(f), cv2.IMREAD_GRAYSCALE) > 127 for f in files]
+    truth = []
+    for f in sorted((lucia / 'Annotations').glob('*.png')):
+        m = cv2.imread(str(f), cv2.IMREAD_GRAYSCALE)
+        if m is None:
+            msg = f'cannot read the annotation {f}'
+            raise RuntimeError(msg)
+        truth.append(m > 127)
     mean, low, n = iou_stats(r.masks, truth)
     print(f'davis_lucia none: IoU vs the hand masks {mean:.3f} (min {low:.3f}, {n} frames), '
           f'one-blob {100 * r.one_person:.0f} %, area {100 * r.mean_area:.1f} %, warnings: {r.warnings}', flush=True)

@@ -794,6 +794,9 @@ class Segmenter:
             if self._rolling.update(a):
                 self.background = self._rolling.background
         bg = self.background
+        if bg is None:  # not reachable: a frozen source has a background, a rolling one took this frame
+            msg = 'no background to segment against'
+            raise RuntimeError(msg)
         gain = None
         if self.config.compensate_gain:
             gain = estimate_gain(a, bg, self.config, initial=self.last_gain)
@@ -925,7 +928,7 @@ def read_video(path: str | Path, *, max_frames: int | None = None) -> list[np.nd
     try:
         if not cap.isOpened():
             raise ImageError('unreadable', f'cannot open video {p} (not a video OpenCV can decode)')
-        frames = []
+        frames: list[np.ndarray] = []
         while max_frames is None or len(frames) < max_frames:
             ok, frame = cap.read()
             if not ok:
