@@ -12,9 +12,10 @@ import shutil
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
-from rosbags.interfaces import Nodetype
+from rosbags.interfaces import Connection, Nodetype
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
@@ -92,7 +93,7 @@ _DTYPES = {'bool': np.bool_, 'byte': np.uint8, 'char': np.uint8, 'int8': np.int8
            'int16': np.int16, 'uint16': np.uint16, 'int32': np.int32, 'uint32': np.uint32, 'int64': np.int64,
            'uint64': np.uint64, 'float32': np.float32, 'float64': np.float64}
 
-_Convert = Callable[[object], object]
+_Convert = Callable[[Any], Any]  # an rclpy field value -> its rosbags value
 _CONVERTERS: dict[str, _Convert] = {}
 
 
@@ -261,10 +262,11 @@ class BagWriter:
             shutil.rmtree(self.path) if self.path.is_dir() else self.path.unlink()
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._writer = Writer(self.path, version=9, storage_plugin=StoragePlugin.MCAP)
+        self._closed = False
         if compress:
             # zstd-compressed MCAP chunks: readable by rosbag2, rosbags, mcap and Foxglove alike.
             self._writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
-        self._conns: dict[str, object] = {}
+        self._conns: dict[str, Connection] = {}
         self.counts: dict[str, int] = {}
 
     def __enter__(self) -> BagWriter:
@@ -275,11 +277,11 @@ class BagWriter:
         self.close()
 
     def close(self) -> None:
-        if self._writer is not None:
+        if not self._closed:
             self._writer.close()
-            self._writer = None
+            self._closed = True
 
-    def write(self, topic: str, msgtype: str, t_ns: int, cdr: bytes) -> None:
+    def write(self, topic: str, msgtype: str, t_ns: int, cdr: bytes | memoryview) -> None:
         """Append one message (``topic`` with or without a leading slash)."""
         topic = '/' + topic.lstrip('/')
         conn = self._conns.get(topic)
