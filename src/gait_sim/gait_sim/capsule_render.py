@@ -254,7 +254,8 @@ def key_frames(cw: CapsuleWalk, *, contact_m: float = CONTACT_M) -> tuple[list[i
     c = contacts(cw, contact_m=contact_m)
     h = np.stack([np.cos(cw.heading), np.sin(cw.heading)], axis=1)
     sep = np.abs(np.einsum('ij,ij->i', (cw.points['l_ankle'] - cw.points['r_ankle'])[:, :2], h))
-    keys, dontcare = [], []
+    keys: list[int] = []
+    dontcare: list[int] = []
     n = cw.n_frames
     for a, b in _runs(c[:, 0] & c[:, 1]):
         k = a + int(np.argmax(sep[a:b + 1]))
@@ -293,8 +294,7 @@ def make_background(camera: CameraModel, *, rng_seed: int = 0, tile_m: float = 0
     uv = np.stack([u + 0.5, v + 0.5], axis=-1).astype(float)
     floor = camera.floor_point(uv)
     on_floor = np.isfinite(floor[..., 0]) & (floor[..., 1] < 12.0)
-    fine = rng.normal(0, 1, (H, W)).astype(np.float32)
-    fine = cv2.GaussianBlur(fine, (0, 0), 1.2)
+    fine = cv2.GaussianBlur(rng.normal(0, 1, (H, W)).astype(np.float32), (0, 0), 1.2)
     coarse = cv2.resize(rng.uniform(0, 1, (H // 16 + 1, W // 16 + 1)).astype(np.float32), (W, H),
                         interpolation=cv2.INTER_CUBIC)
     img = np.empty((H, W, 3), np.float32)
@@ -405,6 +405,7 @@ def render_capsule_frames(cw: CapsuleWalk, camera: CameraModel, *, rng_seed: int
             sel = pm.astype(bool)
             col = np.broadcast_to(part.colour, (y1 - y0, x1 - x0, 3)).astype(np.float32)
             if part.stripes:  # diagonal stripes fixed on the part
+                assert part.anchor is not None and part.axis is not None  # add() gives a striped part both
                 du, dv = u[y0:y1, x0:x1] - part.anchor[0], v[y0:y1, x0:x1] - part.anchor[1]
                 ax, ay = part.axis
                 t = (du * ax + dv * ay) + 0.6 * (-du * ay + dv * ax)

@@ -21,6 +21,7 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+from numpy.typing import ArrayLike
 
 from gait_common.camera import CameraModel
 
@@ -50,7 +51,7 @@ def _touches_border(m: np.ndarray) -> bool:
 def write_render_folder(path: str | Path, frames: Iterable[tuple[np.ndarray, np.ndarray]], camera: CameraModel, *,
                         fps: float, angles: np.ndarray, key_frames: list[int], key_frames_dontcare: list[int],
                         footprints: list[dict], name: str, source: str, key_frame_rule: str = '',
-                        double_support: np.ndarray | None = None, arms: bool = True, jpeg_quality: int = 95) -> dict:
+                        double_support: ArrayLike | None = None, arms: bool = True, jpeg_quality: int = 95) -> dict:
     """Write frames, masks, ``camera.yaml`` and ``gt.json``; returns the ground truth written.
 
     Parameters
