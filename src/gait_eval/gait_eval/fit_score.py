@@ -36,8 +36,10 @@ import json
 import math
 import re
 import sys
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Protocol
 
 import numpy as np
 
@@ -152,12 +154,19 @@ def load_masks(masks_dir: str | Path) -> list[np.ndarray]:
 # Reading a process output
 
 
+class Status(Protocol):
+    """The fields of a gait_msgs/FrameStatus that the scores read (the factor fields by name)."""
+
+    outcome: int
+    timing: str
+
+
 @dataclass
 class FitOutput:
     """What ``process`` published, by input frame index."""
 
     #: frame index -> gait_msgs/FrameStatus
-    statuses: dict[int, object] = field(default_factory=dict)
+    statuses: dict[int, Status] = field(default_factory=dict)
     #: frame index -> (12,) JointState positions in JOINT_NAMES order
     poses: dict[int, np.ndarray] = field(default_factory=dict)
     #: frame index -> IoU of the model mask against the input mask (when masks were given)
@@ -290,7 +299,7 @@ def score_poses(pred: np.ndarray, truth: np.ndarray) -> dict:
     return {'rmse': by_joint, 'rmse_columns': cols, **groups, 'swapped': swapped, 'frames_scored': scored}
 
 
-def match_key_frames(found: list[int], truth: list[int], *, dontcare: list[int] = (), tol: int = KEY_FRAME_TOL,
+def match_key_frames(found: list[int], truth: list[int], *, dontcare: Sequence[int] = (), tol: int = KEY_FRAME_TOL,
                      lo: int | None = None, hi: int | None = None) -> dict:
     """One-to-one matching (nearest first) of detected key frames to the true ones within ``tol`` frames.
 
