@@ -84,6 +84,51 @@ class FitterConfig:
     width_max: float = ranged(1.6, 0.0)
     #: Search for the knee / arm factors at all (False: keep the init values).
     tune_factors: bool = True
+    #: The factor searches maximise a posterior, not the RQI alone: ``mean RQI - e / n * sum(z^2) / 2`` over the
+    #: n search frames, z = (value - prior mean) / prior SD of each factor and offset, and e the RQI of one
+    #: frame worth one nat of image evidence: one independent error cell, a square of this side (m) at the
+    #: walker (about a limb's width: silhouette errors are correlated over a limb's cross-section), over the
+    #: silhouette's area. So a factor the silhouette hardly changes (an arm over the torso) stays near its
+    #: prior. 0 = no prior (the RQI alone).
+    prior_cell_m: float = ranged(0.1, 0.0, 1.0)
+    #: Prior SDs about the normative curves (prior means: the init factors, offsets 0), from the CGM2.3
+    #: corridors (mean +- SD of each curve over the cycle): the SD one parameter alone gives that band, by least
+    #: squares (a scale: SD ~ sd * |curve|; an offset: SD ~ sd). Offsets in degrees.
+    knee_scale_sd: float = ranged(0.13, 0.0, lo_open=True)
+    shoulder_scale_sd: float = ranged(0.45, 0.0, lo_open=True)
+    elbow_scale_sd: float = ranged(0.23, 0.0, lo_open=True)
+    shoulder_offset_sd_deg: float = ranged(8.6, 0.0, lo_open=True)
+    hip_offset_sd_deg: float = ranged(6.0, 0.0, lo_open=True)
+    knee_offset_sd_deg: float = ranged(4.8, 0.0, lo_open=True)
+    #: Prior SD of the girth factors (``width`` and the torso / arm / leg girths; an anthropometric estimate:
+    #: girths vary by about 10 % between adults, more in clothes).
+    width_sd: float = ranged(0.12, 0.0, lo_open=True)
+    girth_sd: float = ranged(0.12, 0.0, lo_open=True)
+    #: Also tune per-person offsets of the hip and knee curves (rad added to both sides; not in the paper:
+    #: a stance knee kept flexed, thighs carried forward), with the knee factor, within +-leg_offset_max_deg.
+    #: The closed chain's kappa follows them (the step is measured between the soles).
+    tune_leg_offsets: bool = True
+    leg_offset_max_deg: float = ranged(15.0, 0.0, 45.0, lo_open=True)
+    #: Shape before angles (whole-sequence search only): before the angle factors, the torso, arm and leg
+    #: girths and the leg length (the torso takes up the difference) maximise the posterior over the key
+    #: frames' silhouettes (legs apart) with the factors at their prior; replaces the single ``width`` there.
+    tune_shape: bool = True
+    #: Prior SD and range (+-) of the leg-length scale (an anthropometric estimate: leg length / height varies
+    #: by about 3 % between adults).
+    leg_scale_sd: float = ranged(0.03, 0.0, lo_open=True)
+    leg_scale_span: float = ranged(0.1, 0.0, 0.5, lo_open=True)
+    #: With ``tune_shape``, also the forward lean of the upper body (within +-30 deg), prior 0 +- trunk_lean_sd_deg
+    #: (the CGM2.3 thorax tilt corridor's SD). Off by default: at the key frames a lean also moves the shoulders,
+    #: so it trades off against the shoulder offset (it fits walkers with a flexed trunk, and bends the arms of
+    #: others; see docs/fitting.md).
+    tune_trunk_lean: bool = False
+    trunk_lean_sd_deg: float = ranged(5.7, 0.0, lo_open=True)
+    #: RQI evaluations of that build search (a bounded Nelder-Mead over 4 or 5 values).
+    shape_max_evals: int = ranged(40, 5)
+    #: Measure how well the silhouette determines each factor and offset: its posterior SD from the curvature
+    #: of the objective at the optimum (two more evaluations per value, in the first and whole-sequence
+    #: searches), published per frame (``FrameStatus.*_sd``); the prior SD where the curvature says nothing.
+    factor_confidence: bool = True
     #: Hold every factor and offset at its prior: no knee / arm / width / shoulder-offset search and kappa 1 (no
     #: hip tuning from the footprints' closed chain or the silhouette); placement, timing and height are still
     #: estimated. The untuned reference of a tuned fit (``process --prior-only``).

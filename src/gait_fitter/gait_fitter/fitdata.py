@@ -87,6 +87,17 @@ class FitResult:
     person_height_m: float = math.nan
     #: Shoulder curve offset in use (rad).
     shoulder_offset: float = math.nan
+    #: Hip and knee curve offsets in use (rad).
+    hip_offset: float = math.nan
+    knee_offset: float = math.nan
+    #: Posterior SD of each factor / offset (factor units; offsets in rad) from the factor search's curvature:
+    #: near the prior SD the silhouette did not determine it; NaN before a search (or with prior_only).
+    knee_scale_sd: float = math.nan
+    shoulder_scale_sd: float = math.nan
+    elbow_scale_sd: float = math.nan
+    shoulder_offset_sd: float = math.nan
+    hip_offset_sd: float = math.nan
+    knee_offset_sd: float = math.nan
 
 
 @dataclass(frozen=True)

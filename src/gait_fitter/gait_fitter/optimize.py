@@ -134,6 +134,71 @@ def nelder_mead_max(f: Callable[[np.ndarray], float], x0: np.ndarray, step: np.n
     return drive(nelder_mead_ask(x0, step, lo, hi, max_evals=max_evals, xtol=xtol), f)
 
 
+#: Prior of one value: (mean, SD, low bound, high bound).
+Prior = tuple[float, float, float, float]
+#: A generator function scoring a candidate (name -> value): yields after each render, returns the likelihood term.
+Likelihood = Callable[[dict[str, float]], Generator[None, None, float]]
+
+
+def posterior_search(likelihood: Likelihood, x0: dict[str, float], prior: dict[str, Prior],
+                     stages: list[list[str]], scale: float, *, tol: float, max_evals: int,
+                     spans: dict[str, float] | None = None, confidence: bool = True,
+                     on_eval: Callable[[list[str]], None] | None = None
+                     ) -> Generator[None, None, tuple[dict[str, float], dict[str, float]]]:
+    """Maximise ``likelihood(x) - scale * sum(z^2) / 2``, z = (x - prior mean) / prior SD, stage by stage.
+
+    ``likelihood`` is in the units of the objective (the fitter: mean RQI), ``scale`` is how much of it is one
+    nat (so the objective is ``scale`` times the log posterior; 0 = no prior). Each stage (a list of names)
+    is searched with the others fixed: one name by golden section, several by a bounded Nelder-Mead
+    (``max_evals``, initial step a quarter of the bracket), within the prior's bounds (and within
+    +-``spans[name]`` of the start when given). With ``confidence`` and ``scale`` > 0, at each stage's
+    optimum the objective's curvature along each value gives its posterior SD (central differences at half a
+    prior SD; the prior SD where the curvature is not negative, i.e. the data say nothing). Returns
+    ``(values, posterior SDs)`` (SDs empty without confidence); a generator like ``likelihood``.
+    """
+    tuned = [k for st in stages for k in st]
+    x = dict(x0)
+    memo: dict[tuple, float] = {}
+    sd: dict[str, float] = {}
+
+    def objective(v: dict[str, float]) -> Generator[None, None, float]:
+        key = tuple(round(v[k], 9) for k in sorted(v))
+        if key not in memo:
+            q = yield from likelihood(v)
+            memo[key] = q - scale * sum(((v[k] - prior[k][0]) / prior[k][1]) ** 2 for k in tuned) / 2.0
+        return memo[key]
+
+    for names in stages:
+        lo = np.array([prior[k][2] for k in names], float)
+        hi = np.array([prior[k][3] for k in names], float)
+        cur = np.array([x[k] for k in names], float)
+        if spans is not None:
+            sp = np.array([spans.get(k, math.inf) for k in names])
+            lo, hi = np.maximum(lo, cur - sp), np.minimum(hi, cur + sp)
+
+        def f_v(vec, names=names, base=x):
+            if on_eval is not None:
+                on_eval(names)
+            return objective({**base, **{k: float(val) for k, val in zip(names, np.atleast_1d(vec), strict=True)}})
+
+        if len(names) == 1:
+            best, _, _ = yield from drive_gen(golden_ask(lo[0], hi[0], tol), f_v)
+            res = [best]
+        else:
+            res, _, _ = yield from drive_gen(nelder_mead_ask(np.clip(cur, lo, hi), 0.25 * (hi - lo), lo, hi,
+                                                             max_evals=max_evals, xtol=tol), f_v)
+        x.update({k: float(v) for k, v in zip(names, res, strict=True)})
+        if confidence and scale > 0:
+            s_opt = yield from objective(x)
+            for k in names:
+                h = 0.5 * prior[k][1]
+                s_lo = yield from objective({**x, k: x[k] - h})
+                s_hi = yield from objective({**x, k: x[k] + h})
+                precision = -(s_lo - 2.0 * s_opt + s_hi) / (h * h) / scale
+                sd[k] = float(min(prior[k][1], 1.0 / math.sqrt(precision))) if precision > 0 else float(prior[k][1])
+    return x, sd
+
+
 def optimize_pose(f: Callable[[np.ndarray], float], x0: np.ndarray, step: np.ndarray, lo: np.ndarray,
                   hi: np.ndarray, *, max_evals: int, min_step_frac: float = 0.05) -> tuple[np.ndarray, float, int]:
     """Maximise ``f`` by compass (pattern) search from ``x0``: try +-step per coordinate, halve when stuck.
@@ -167,5 +232,6 @@ def optimize_pose(f: Callable[[np.ndarray], float], x0: np.ndarray, step: np.nda
     return x, fx, evals
 
 
-__all__ = ['AskTell', 'drive', 'drive_gen', 'golden_ask', 'golden_max', 'nelder_mead_ask', 'nelder_mead_max',
+__all__ = ['AskTell', 'Likelihood', 'Prior', 'drive', 'drive_gen', 'golden_ask', 'golden_max', 'nelder_mead_ask',
+           'nelder_mead_max', 'posterior_search',
            'optimize_pose']

@@ -142,39 +142,47 @@ class Placement:
         return p - off * np.array([math.cos(yaw), math.sin(yaw)])
 
     # -- kappa (hip factor) and step ----------------------------------------------------------------
-    def _kappa_table(self, knee: float) -> np.ndarray:
+    def _kappa_table(self, knee: float, offsets: tuple[float, float] | None = None) -> np.ndarray:
         body = self.person.body
-        key = (round(body.height_m, 6), round(knee, 6))
+        ho, ko = self._offsets(offsets)
+        key = (self.person.shape_key, round(knee, 6), round(ho, 6), round(ko, 6))
         t = self._kappa_tables.get(key)
         if t is None:
             if len(self._kappa_tables) > 256:
                 self._kappa_tables.clear()
-            a = self.model.angles(np.zeros(_KAPPA_GRID.size), hip_scale=_KAPPA_GRID, knee_scale=knee)
+            a = self.model.angles(np.zeros(_KAPPA_GRID.size), hip_scale=_KAPPA_GRID, knee_scale=knee,
+                                  hip_offset=ho, knee_offset=ko)
             off = sole_offsets(a, body)
             t = off[:, 1, 0] - off[:, 0, 0]  # right sole ahead of the left at phase 0
             t = np.maximum.accumulate(t)
             self._kappa_tables[key] = t
         return t
 
-    def kappa_for_step(self, step_m: float, knee: float) -> float:
-        """The hip factor whose double support has a step of ``step_m`` (current body, knee factor ``knee``)."""
-        return float(np.interp(step_m, self._kappa_table(knee), _KAPPA_GRID))
+    def _offsets(self, offsets: tuple[float, float] | None) -> tuple[float, float]:
+        """(hip, knee) curve offsets (rad): the given ones, else the person's."""
+        return (self.person.hip_offset, self.person.knee_offset) if offsets is None else offsets
+
+    def kappa_for_step(self, step_m: float, knee: float, offsets: tuple[float, float] | None = None) -> float:
+        """The hip factor whose double support has a step of ``step_m`` (current body, knee factor ``knee``,
+        (hip, knee) curve ``offsets`` in rad, default the person's)."""
+        return float(np.interp(step_m, self._kappa_table(knee, offsets), _KAPPA_GRID))
 
     def step_for_kappa(self, kappa: float, knee: float) -> float:
         """The step length (m) of the double support with hip factor ``kappa``."""
         return float(np.interp(kappa, _KAPPA_GRID, self._kappa_table(knee)))
 
-    def kappa_of(self, kf: KeyFrame, knee: float) -> float:
+    def kappa_of(self, kf: KeyFrame, knee: float, offsets: tuple[float, float] | None = None) -> float:
         """Hip factor of key frame ``kf`` (1 without a step, and with ``prior_only``)."""
         if math.isfinite(kf.step_m) and not self.config.prior_only:
-            return self.kappa_for_step(kf.step_m, knee)
+            return self.kappa_for_step(kf.step_m, knee, offsets)
         return 1.0
 
     # -- poses ---------------------------------------------------------------------------------------
     def _key_frame_angles(self, kf: KeyFrame, kappa: float, knee: float) -> np.ndarray:
         p = self.person
         return self.model.angles(kf.phase, hip_scale=kappa, knee_scale=knee, shoulder_scale=p.shoulder,
-                                 elbow_scale=p.elbow, shoulder_offset=p.shoulder_offset)
+                                 elbow_scale=p.elbow, shoulder_offset=p.shoulder_offset, hip_offset=p.hip_offset,
+                                 knee_offset=p.knee_offset)
 
     def key_frame_pose(self, kf: KeyFrame, kappa: float, yaw: float, trail: np.ndarray | None, x_mid: float,
                        depth_root: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -196,12 +204,16 @@ class Placement:
         return pose, root_xy + w[li], root_xy + w[ti]
 
     def pose_at(self, tm: Timing, fr: Frame, knee: float, shoulder: float, elbow: float,
-                shoulder_offset: float | None = None) -> tuple[np.ndarray, float]:
-        """Pose of frame ``fr`` at timing ``tm`` with the given factors (offset: the person's); and its kappa."""
-        kappa = sum(w * self.kappa_of(k, knee) for k, w in tm.kappa_w)
+                shoulder_offset: float | None = None,
+                offsets: tuple[float, float] | None = None) -> tuple[np.ndarray, float]:
+        """Pose of frame ``fr`` at timing ``tm`` with the given factors and shoulder / (hip, knee) curve offsets
+        (rad; None: the person's); and its kappa."""
+        ho, ko = self._offsets(offsets)
+        kappa = sum(w * self.kappa_of(k, knee, (ho, ko)) for k, w in tm.kappa_w)
         a = self.model.angles(tm.phase_abs % 1.0, hip_scale=kappa, knee_scale=knee, shoulder_scale=shoulder,
                               elbow_scale=elbow,
-                              shoulder_offset=self.person.shoulder_offset if shoulder_offset is None else shoulder_offset)
+                              shoulder_offset=self.person.shoulder_offset if shoulder_offset is None else shoulder_offset,
+                              hip_offset=ho, knee_offset=ko)
         b = self.person.body
         off = sole_offsets(a, b)
         yaw = tm.yaw

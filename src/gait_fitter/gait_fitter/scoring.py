@@ -97,7 +97,7 @@ class Scorer:
     def renderer(self) -> SilhouetteRenderer:
         """Full-resolution renderer of the person's current body."""
         body = self.person.body
-        return self._cached(('full', self.person.height_m, self.person.width, id(self.camera)),
+        return self._cached(('full', self.person.shape_key, id(self.camera)),
                             lambda: SilhouetteRenderer(body, self.cam))
 
     def search_renderer(self, width: float | None = None) -> SilhouetteRenderer:
@@ -110,7 +110,7 @@ class Scorer:
             nt, nph = self.config.rqi_samples
             return SilhouetteRenderer(self.person.body_of_width(w), cam, n_theta=nt, n_phi=nph)
 
-        return self._cached(('search', self.person.height_m, w, id(self.camera), f), make)
+        return self._cached(('search', self.person.shape_key, w, id(self.camera), f), make)
 
     # -- scores --------------------------------------------------------------------------------------
     def render(self, pose: np.ndarray) -> np.ndarray:

@@ -11,29 +11,39 @@ frames (the valley frame), up to half a frame or more from the true double suppo
 phase error moves the whole body. Each key frame's time is shifted to maximise the RQI of the frames within
 ``key_frame_time_window`` half periods of it (golden section within +-``key_frame_time_range_s``).
 
-Factors (RQI). Before the knee, the body girth (``tune_width``, not in the paper: its future work; real people
-in clothes are wider than the anthropometric model) by golden section; then the knee factor maximising the
-mean RQI over subsampled recent frames (``search_max_frames``) by golden section (~10 evaluations); then the
-shoulder and elbow factors, and the shoulder curve offset (``tune_shoulder_offset``), together by a bounded
-Nelder-Mead (``arm_max_evals``). Online the factors are refined at every new key frame within
-+-``refine_span`` of the current values, on the bounded window of recent masks (each factor's bracket then
-narrows to 3x its last change, down to ``refine_span_min``); already-released frames are not revisited. In the
-whole-sequence search (``release='end'``) the frames are spread over the sequence, and the measured height is
-also scaled by RQI within +-``height_span`` (``tune_height``: masks lose hair and soles, or gain shadows, so the
-head-top measurement is biased by a few pixels). Every candidate is scored after the per-frame slide
-(:meth:`gait_fitter.scoring.Scorer.score`). ``prior_only`` (or ``tune_factors`` False) runs none of these
-factor searches.
+Factors (a posterior, not the RQI alone). Each factor and offset has a prior: a normal distribution about the
+normative value (factor 1, offset 0) whose SD is the inter-subject spread of the CGM2.3 corridors
+(``*_sd`` of :class:`~gait_fitter.config.FitterConfig`). The image likelihood is the RQI: one frame's RQI is worth
+``cell / area`` per nat (:meth:`Tuner.iou_per_nat`: one independent error cell, a square of ``prior_cell_m`` at
+the walker, over the silhouette's area at search resolution), so over n search frames the searches maximise
+``mean RQI - cell/area / n * sum(z^2) / 2``, z = (value - prior mean) / prior SD. A factor the silhouette hardly
+changes (an arm over the torso, the knee near double support) then stays near its prior. Stages, each on the
+same objective: the girth (``tune_width``) by golden section; the knee factor by golden section, or with the hip
+and knee offsets (``tune_leg_offsets``; the closed chain's kappa follows them) by a bounded Nelder-Mead; the
+shoulder and elbow factors with the shoulder offset (``tune_shoulder_offset``) by a bounded Nelder-Mead
+(``arm_max_evals``). ``factor_confidence``: at each stage's optimum the curvature of the objective along each
+value gives its posterior SD (``Person.factor_sd``, published per frame); the prior SD where the images say
+nothing. In the whole-sequence search (``release='end'``) the measured height is first scaled by RQI within
++-``height_span`` (``tune_height``: masks lose hair and soles, or gain shadows), then the build is measured
+before the angles (``tune_shape``): torso, arm and leg girths, leg length and trunk lean (``tune_trunk_lean``) on
+the key frames' silhouettes (legs apart) with the factors at their prior, on the same posterior; it replaces
+the single girth there. Online the factors are refined at every new key frame within +-``refine_span`` of the
+current values, on the bounded window of recent masks (each factor's bracket then narrows to 3x its last
+change, down to ``refine_span_min``); already-released frames are not revisited. Every candidate is scored
+after the per-frame slide (:meth:`gait_fitter.scoring.Scorer.score`). ``prior_only`` (or ``tune_factors``
+False) runs none of these factor searches; ``prior_cell_m`` 0 drops the prior (the RQI alone).
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Generator
 
 import numpy as np
 
 from gait_fitter.config import FitterConfig
 from gait_fitter.fitdata import Frame
-from gait_fitter.optimize import drive_gen, golden_ask, golden_max, nelder_mead_ask
+from gait_fitter.optimize import drive_gen, golden_ask, golden_max, nelder_mead_max, posterior_search
 from gait_fitter.person import Person
 from gait_fitter.placement import Placement
 from gait_fitter.scheduler import FACTORS, KEY_INSTANTS, PLACEMENT, Job, Scheduler
@@ -193,85 +203,40 @@ class Tuner:
         return [(f, tl.timing(f.stamp, self.placement.heading())) for f in cand]
 
     def _factor_job(self, *, full: bool) -> Job:
-        """Width, knee, then shoulder + elbow factors (+ offset) by RQI over the search frames (a queued search).
+        """The factor search (a queued search): offline height scale and build, then the posterior stages.
 
         The factors apply when it ends. Later (online) refinements search within +-span of the current
         values; each factor's span shrinks to ``3 x`` its last change (at least ``refine_span_min``).
         """
-        c, pl, p, sc = self.config, self.placement, self.person, self.scorer
+        c, pl, p = self.config, self.placement, self.person
         first = not self.searched
         try:
             frames = self.search_frames()
             if not frames:
                 return
             self.stats['searches'] += 1
-            width, knee, sh, el, off = p.width, p.knee, p.shoulder, p.elbow, p.shoulder_offset
             spans = None if full or c.refine_span <= 0 else self._spans
-
-            def bracket(name: str, v: float, lo: float, hi: float, scale: float = 1.0) -> tuple[float, float]:
-                if spans is None:
-                    return lo, hi
-                return max(lo, v - scale * spans[name]), min(hi, v + scale * spans[name])
-
-            def ev(knee: float, sh: float, el: float, width: float, off: float = off):
-                poses = [(f, pl.pose_at(tm, f, knee, sh, el, off)[0]) for f, tm in frames]
-                return (yield from sc.mean_score(poses, width))
-
-            def f_width(w: float):
-                self.stats['width_evals'] += 1
-                return (yield from ev(knee, sh, el, w))
-
-            def f_knee(k: float):
-                self.stats['knee_evals'] += 1
-                return (yield from ev(k, sh, el, width))
-
-            def f_arm(x: np.ndarray):
-                self.stats['arm_evals'] += 1
-                return (yield from ev(knee, float(x[0]), float(x[1]), width, float(x[2]) if len(x) > 2 else off))
-
-            if c.tune_height and c.height_span > 0 and full and c.release == 'end':
-                # Synchronous (no yield): the trial heights must not leak into frames fitted meanwhile.
-                base, scale0 = p.height_m / p.height_scale, p.height_scale
-
-                def f_height(s: float) -> float:
-                    self.stats['height_evals'] += 1
-                    p.height_scale, p.height_m = s, base * s
-                    ps = [(f, pl.frame_pose(f, knee, sh, el, off)) for f, _ in frames]
-                    return float(np.mean([sc.score(f, pp, width) for f, pp in ps]))
-
-                q0 = f_height(scale0)
-                s, qs, _ = golden_max(f_height, 1.0 - c.height_span, 1.0 + c.height_span, 0.004)
-                best = s if qs > q0 else scale0
-                p.height_scale, p.height_m = best, base * best
-                pl.update_key_frames(pl.heading())
-                frames = [(f, self.timeline.timing(f.stamp, pl.heading())) for f, _ in frames]
-            if c.tune_width:
-                width, _, _ = yield from drive_gen(golden_ask(*bracket('width', width, c.width_min, c.width_max, 0.5),
-                                                              c.search_tol), f_width)
-            knee, _, _ = yield from drive_gen(golden_ask(*bracket('knee', knee, c.knee_min, c.knee_max), c.search_tol),
-                                              f_knee)
-            lo = np.array([c.shoulder_min, c.elbow_min])
-            hi = np.array([c.shoulder_max, c.elbow_max])
-            cur = np.array([sh, el])
-            if c.tune_shoulder_offset:
-                lo = np.r_[lo, math.radians(c.shoulder_offset_min_deg)]
-                hi = np.r_[hi, math.radians(c.shoulder_offset_max_deg)]
-                cur = np.r_[cur, off]
-            if spans is not None:
-                sp = np.array([spans['shoulder'], spans['elbow'], spans.get('shoulder_offset', math.inf)][:len(cur)])
-                lo, hi = np.maximum(lo, cur - sp), np.minimum(hi, cur + sp)
-            x0 = np.clip(cur, lo, hi)
-            x, _, _ = yield from drive_gen(nelder_mead_ask(x0, 0.25 * (hi - lo), lo, hi, max_evals=c.arm_max_evals,
-                                                           xtol=c.search_tol), f_arm)
-            new = {'width': width, 'knee': knee, 'shoulder': float(x[0]), 'elbow': float(x[1]),
-                   'shoulder_offset': float(x[2]) if len(x) > 2 else off}
-            old = {'width': p.width, 'knee': p.knee, 'shoulder': p.shoulder, 'elbow': p.elbow,
-                   'shoulder_offset': p.shoulder_offset}
-            # (The offset's span is in rad, 0.35 rad = 20 deg, at least refine_span_min = 6 deg.)
+            whole = full and c.release == 'end'
+            if c.tune_height and c.height_span > 0 and whole:
+                self._height_search(frames)
+            old = self._values()
+            shape = c.tune_shape and whole
+            # The build and the angles are searched in turn, twice: the build first with the factors at their
+            # prior, then again with the tuned ones (a trunk lean or a girth otherwise absorbs, at the key frames,
+            # what the arms' or the legs' factors explain), and the factors again for that build.
+            for last in ((False, True) if shape else (True,)):
+                if shape:
+                    self._shape_search()
+                if whole:
+                    frames = [(f, self.timeline.timing(f.stamp, pl.heading())) for f, _ in frames]
+                x, sd = yield from self._posterior_search(frames, spans, confidence=last and full and c.factor_confidence,
+                                                          width=c.tune_width and not shape)
+                p.width, p.knee, p.shoulder, p.elbow = x['width'], x['knee'], x['shoulder'], x['elbow']
+                p.shoulder_offset, p.hip_offset, p.knee_offset = x['shoulder_offset'], x['hip_offset'], x['knee_offset']
             self._spans = {k: c.refine_span if first else
-                           min(c.refine_span, max(c.refine_span_min, 3.0 * abs(new[k] - old[k]))) for k in new}
-            p.width, p.knee, p.shoulder, p.elbow = width, knee, new['shoulder'], new['elbow']
-            p.shoulder_offset = new['shoulder_offset']
+                           min(c.refine_span, max(c.refine_span_min, 3.0 * abs(x[k] - old[k]))) for k in x}
+            if sd is not None:
+                p.factor_sd = sd
             self.searched = True
             if first:
                 self.refine_key_instants(redo=True)
@@ -282,5 +247,120 @@ class Tuner:
             self._factor_queued = True
             self.scheduler.queue(FACTORS, self._factor_job(full=False))
 
+    def _values(self) -> dict[str, float]:
+        p = self.person
+        return {'width': p.width, 'knee': p.knee, 'hip_offset': p.hip_offset, 'knee_offset': p.knee_offset,
+                'shoulder': p.shoulder, 'elbow': p.elbow, 'shoulder_offset': p.shoulder_offset}
+
+    def prior(self) -> dict[str, tuple[float, float, float, float]]:
+        """Prior of each factor / offset: (mean, SD, low bound, high bound), offsets in rad."""
+        c = self.config
+        d = math.radians
+        leg = d(c.leg_offset_max_deg)
+        return {
+            'width': (c.width_init, c.width_sd, c.width_min, c.width_max),
+            'knee': (c.knee_init, c.knee_scale_sd, c.knee_min, c.knee_max),
+            'hip_offset': (0.0, d(c.hip_offset_sd_deg), -leg, leg),
+            'knee_offset': (0.0, d(c.knee_offset_sd_deg), -leg, leg),
+            'shoulder': (c.shoulder_init, c.shoulder_scale_sd, c.shoulder_min, c.shoulder_max),
+            'elbow': (c.elbow_init, c.elbow_scale_sd, c.elbow_min, c.elbow_max),
+            'shoulder_offset': (0.0, d(c.shoulder_offset_sd_deg), d(c.shoulder_offset_min_deg),
+                                d(c.shoulder_offset_max_deg)),
+        }
+
+    def iou_per_nat(self, frames: list[Frame]) -> float:
+        """How much of one frame's RQI is one nat of evidence: one independent error cell (a square of side
+        ``prior_cell_m`` at the walker) over the silhouette's area, at search resolution (mean over ``frames``;
+        0 with ``prior_cell_m`` 0: no prior)."""
+        c, f = self.config, self.scorer.rqi_factor
+        if c.prior_cell_m <= 0:
+            return 0.0
+        vals = []
+        for fr in frames:
+            small = fr.silhouette.small(f)
+            px_per_m = small.crop.shape[0] / max(0.5, self.person.height_m)
+            vals.append((c.prior_cell_m * px_per_m) ** 2 / max(1, small.area))
+        return float(np.mean(vals)) if vals else 0.0
+
+    def _posterior_search(self, frames: list[tuple[Frame, Timing]], spans: dict[str, float] | None, *,
+                          confidence: bool, width: bool) -> Generator[None, None, tuple[dict, dict | None]]:
+        """The factors by :func:`~gait_fitter.optimize.posterior_search` over the search frames, in stages: the
+        girth (``width``), the knee factor with the hip / knee offsets (``tune_leg_offsets``), the shoulder and
+        elbow factors with the shoulder offset (``tune_shoulder_offset``). Returns the values and, with
+        ``confidence`` (and a prior), their posterior SDs."""
+        c, pl, sc = self.config, self.placement, self.scorer
+        scale = self.iou_per_nat([f for f, _ in frames]) / max(1, len(frames))
+        stages = [['width']] if width else []
+        stages.append(['knee', 'hip_offset', 'knee_offset'] if c.tune_leg_offsets else ['knee'])
+        stages.append(['shoulder', 'elbow', 'shoulder_offset'] if c.tune_shoulder_offset else ['shoulder', 'elbow'])
+
+        def likelihood(v: dict[str, float]) -> Generator[None, None, float]:
+            poses = [(f, pl.pose_at(tm, f, v['knee'], v['shoulder'], v['elbow'], v['shoulder_offset'],
+                                    (v['hip_offset'], v['knee_offset']))[0]) for f, tm in frames]
+            return (yield from sc.mean_score(poses, v['width']))
+
+        def count(names: list[str]) -> None:
+            self.stats['width_evals' if names == ['width'] else 'knee_evals' if 'knee' in names else 'arm_evals'] += 1
+
+        x, sd = yield from posterior_search(likelihood, self._values(), self.prior(), stages, scale, tol=c.search_tol,
+                                            max_evals=c.arm_max_evals, spans=spans, confidence=confidence,
+                                            on_eval=count)
+        return x, (sd if confidence and scale > 0 else None)
+
+    def _height_search(self, frames: list[tuple[Frame, Timing]]) -> None:
+        """Scale the measured height by RQI within +-``height_span`` (whole-sequence search, prior factors).
+
+        Synchronous (no yield): the trial heights must not leak into frames fitted meanwhile.
+        """
+        c, pl, p, sc = self.config, self.placement, self.person, self.scorer
+        base, scale0 = p.height_m / p.height_scale, p.height_scale
+
+        def f_height(s: float) -> float:
+            self.stats['height_evals'] += 1
+            p.height_scale, p.height_m = s, base * s
+            ps = [(f, pl.frame_pose(f, p.knee, p.shoulder, p.elbow)) for f, _ in frames]
+            return float(np.mean([sc.score(f, pp) for f, pp in ps]))
+
+        q0 = f_height(scale0)
+        s, qs, _ = golden_max(f_height, 1.0 - c.height_span, 1.0 + c.height_span, 0.004)
+        best = s if qs > q0 else scale0
+        p.height_scale, p.height_m = best, base * best
+        pl.update_key_frames(pl.heading())
+
+    def _shape_search(self) -> None:
+        """The build before the angles (whole-sequence search): torso / arm / leg girths, leg length and trunk
+        lean (``tune_trunk_lean``) maximising the posterior over the key frames' silhouettes (legs apart), with
+        the motion model's factors at their prior.
+
+        Synchronous (no yield): the trial bodies must not leak into frames fitted meanwhile.
+        """
+        c, pl, p, sc, tl = self.config, self.placement, self.person, self.scorer, self.timeline
+        frs = [fr for fr in (tl.frame(k.index) for k in tl.key_frames) if fr is not None and fr.valid
+               and not fr.partial][:c.search_max_frames]
+        if not frs:
+            return
+        lam = self.iou_per_nat(frs) / len(frs)
+        mu = np.array([1.0, 1.0, 1.0, 1.0, 0.0])
+        sd = np.array([c.girth_sd, c.girth_sd, c.girth_sd, c.leg_scale_sd, math.radians(c.trunk_lean_sd_deg)])
+        lo = np.array([c.width_min, c.width_min, c.width_min, 1.0 - c.leg_scale_span, -math.radians(30.0)])
+        hi = np.array([c.width_max, c.width_max, c.width_max, 1.0 + c.leg_scale_span, math.radians(30.0)])
+        n = 5 if c.tune_trunk_lean else 4
+
+        def put(v: np.ndarray) -> None:
+            p.girth = (float(v[0]), float(v[1]), float(v[2]))
+            p.leg_scale = float(v[3])
+            p.trunk_lean = float(v[4]) if n == 5 else 0.0
+
+        def f(v: np.ndarray) -> float:
+            self.stats['width_evals'] += 1
+            put(v)
+            ps = [(fr, pl.frame_pose(fr, p.knee, p.shoulder, p.elbow)) for fr in frs]
+            q = float(np.mean([sc.score(fr, pp) for fr, pp in ps]))
+            return q - lam * float(np.sum(((v - mu[:n]) / sd[:n]) ** 2)) / 2.0
+
+        x0 = np.array([*p.girth, p.leg_scale, p.trunk_lean][:n])
+        x, _, _ = nelder_mead_max(f, x0, sd[:n], lo[:n], hi[:n], max_evals=c.shape_max_evals, xtol=c.search_tol / 2)
+        put(x)
+        pl.update_key_frames(pl.heading())
 
 __all__ = ['Tuner']

@@ -39,3 +39,14 @@ int64 prev_key_frame_index      # key frame before this frame, -1 if none
 int64 next_key_frame_index      # key frame after this frame, -1 if none (not yet known)
 float64 person_height_m         # estimated standing height used for the body model (m)
 float64 shoulder_offset         # offset added to the scaled shoulder curve (rad; + = arms further forward)
+float64 hip_offset              # offset added to both scaled hip curves (rad; + = thighs further forward)
+float64 knee_offset             # offset added to both scaled knee curves (rad; + = more flexed)
+# How well the silhouettes determined each factor: its posterior SD from the curvature of the factor search's
+# objective (prior + image evidence). Near the prior SD (FitterConfig *_sd) the images said little; NaN before
+# the first factor search, with tuning off, and in per-frame mode.
+float64 knee_scale_sd           # posterior SD of knee_scale (factor units, 1 = the whole normative curve)
+float64 shoulder_scale_sd       # posterior SD of shoulder_scale (factor units)
+float64 elbow_scale_sd          # posterior SD of elbow_scale (factor units)
+float64 shoulder_offset_sd      # posterior SD of shoulder_offset (rad)
+float64 hip_offset_sd           # posterior SD of hip_offset (rad)
+float64 knee_offset_sd          # posterior SD of knee_offset (rad)
