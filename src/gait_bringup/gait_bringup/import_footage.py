@@ -33,7 +33,7 @@ import math
 import re
 import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -194,6 +194,8 @@ def load_camera_info(path: str | Path, width: int, height: int) -> dict:
             return default
         vals = v.get('data') if isinstance(v, dict) else v
         try:
+            if not isinstance(vals, Iterable):
+                raise TypeError
             out = [float(x) for x in vals]
         except (TypeError, ValueError):
             raise FootageError(f'--camera-info {p}: {key} must hold numbers, got {vals!r}') from None
@@ -202,8 +204,8 @@ def load_camera_info(path: str | Path, width: int, height: int) -> dict:
         return out
 
     try:
-        w, h = int(data.get('image_width')), int(data.get('image_height'))
-    except (TypeError, ValueError):
+        w, h = int(data['image_width']), int(data['image_height'])
+    except (KeyError, TypeError, ValueError):
         raise FootageError(f'--camera-info {p}: image_width and image_height must be integers') from None
     if (w, h) != (width, height):
         raise FootageError(f'--camera-info {p} is for {w}x{h} images, the frames are {width}x{height}')
