@@ -6,6 +6,9 @@ from dataclasses import dataclass, field
 
 from gait_fitter.body import BodyShape
 
+#: What a body is built from: height, width factor, girth factors, leg scale, trunk lean.
+ShapeKey = tuple[float, float, tuple[float, ...], float, float]
+
 
 @dataclass
 class Person:
@@ -34,7 +37,7 @@ class Person:
     trunk_lean: float = 0.0
     factor_sd: dict[str, float] = field(default_factory=dict)
     _body: BodyShape | None = field(default=None, repr=False)
-    _body_key: tuple | None = field(default=None, repr=False)
+    _body_key: ShapeKey | None = field(default=None, repr=False)
 
     @property
     def body(self) -> BodyShape:
@@ -46,12 +49,12 @@ class Person:
         return self._body
 
     @property
-    def shape_key(self) -> tuple:
+    def shape_key(self) -> ShapeKey:
         """Everything the body depends on (for caches of renderers and tables)."""
         return self.height_m, self.width, tuple(self.girth), self.leg_scale, self.trunk_lean
 
     def _make_body(self, width: float) -> BodyShape:
-        return BodyShape.from_height(self.height_m, width_scale=width, girth=tuple(self.girth),
+        return BodyShape.from_height(self.height_m, width_scale=width, girth=self.girth,
                                      leg_scale=self.leg_scale, trunk_lean_rad=self.trunk_lean)
 
     def body_of_width(self, width: float) -> BodyShape:

@@ -37,7 +37,7 @@ from gait_fitter.fitdata import FootprintInfo, Frame
 from gait_fitter.kinematics import sole_offsets
 from gait_fitter.motion import MotionModel
 from gait_fitter.optimize import drive_gen, golden_ask, nelder_mead_ask
-from gait_fitter.person import Person
+from gait_fitter.person import Person, ShapeKey
 from gait_fitter.scheduler import PLACEMENT, Job, Scheduler
 from gait_fitter.scoring import Scorer
 from gait_fitter.timeline import KeyFrame, Timeline, Timing
@@ -58,7 +58,7 @@ class Placement:
         self.scheduler = scheduler
         self.stats = scorer.stats
         self._memos: dict[str, tuple] = {}
-        self._kappa_tables: dict[tuple[float, float], np.ndarray] = {}
+        self._kappa_tables: dict[tuple[ShapeKey, float, float, float], np.ndarray] = {}
 
     @property
     def camera(self) -> CameraModel | None:
