@@ -601,7 +601,11 @@ def _factor_text(r: dict) -> str:
         if v is None:
             return None
         s = format(v['median'], spec)
-        return s + (f' ({format(v["min"], spec)}..{format(v["max"], spec)})' if v['max'] - v['min'] > 0.005 else '')
+        s += f' ({format(v["min"], spec)}..{format(v["max"], spec)})' if v['max'] - v['min'] > 0.005 else ''
+        sd = f.get(key.replace('_offset_deg', '_offset_sd_deg') if key.endswith('_offset_deg') else key + '_sd')
+        if sd is not None and math.isfinite(sd['median']):  # the fitter's confidence, where it publishes one
+            s += f' +-{sd["median"]:.2f}'
+        return s
 
     parts = [f'kappa {one("kappa")}', f'knee {one("knee_scale")}', f'shoulder {one("shoulder_scale")}',
              f'elbow {one("elbow_scale")}']
@@ -745,7 +749,10 @@ def write_markdown(path: Path, results: dict, seqs: list[Sequence], *, rows: tup
           '- **prior, true contacts**: the same at the phase given by the true initial contacts (first frame of each '
           'double-support interval), where the truth has them. The normative curves\' phase 0 is the initial '
           'contact, a frame or two before the key frame (maximal ankle separation); the difference between the two '
-          'rows shows how much a frame of timing is worth. The fitter\'s own phase shift can beat both;',
+          'rows shows how much a frame of timing is worth. The fitter\'s own phase shift can beat both. The contacts '
+          'are the renderer\'s `double_support` flags (mocap_renders) or a 2 cm threshold on the lowest sole point '
+          '(capsule renders; DeepMimic\'s retargeted walks have double support of one to four frames, so their '
+          'contact timing is irregular);',
           '- **prior, own phase**: `process --prior-only` (kappa, knee, shoulder, elbow and width factors 1, shoulder '
           'offset 0; the fitter\'s own key frames, phase, placement and height);',
           '- **tuned offline**: `process` (the defaults: the whole sequence, factors searched once);',
@@ -762,7 +769,8 @@ def write_markdown(path: Path, results: dict, seqs: list[Sequence], *, rows: tup
           'counts neither way. Footprints: a true footprint is found when a published one has its mid-stance within '
           '+-4 frames and its image point within 10 % of the person\'s height.',
           '- Factors: kappa, every `*_scale` and `*_offset` field of `gait/status` and the height, median over the '
-          'fitted person frames (range when they change: live, and kappa per key frame).',
+          'fitted person frames (range when they change: live, and kappa per key frame), with the posterior SD '
+          '(`*_sd`) where `gait/status` has one.',
           '- CPU: `time.process_time()` of the three stages in `process`, per input frame (total, and the fitter '
           'alone).', '',
           'The DeepMimic rows are drawn by `gait_sim.capsule_render`: tapered capsules and a head disc around the '
@@ -776,6 +784,8 @@ def write_markdown(path: Path, results: dict, seqs: list[Sequence], *, rows: tup
           '|---|---|---|']
     for t, m, v in verdicts(results, mocap, dev):
         L.append(f'| {t} | {m} | {v} |')
+    if not mocap:
+        L.append('| (no mocap_renders sequence in this run) | | |')
     L += ['', 'The CASIA-B / DAVIS IoU is reported below against the `process` defaults of this run; '
           '`docs/keyframes.md` has the same walks\' mean RQI over all fitted frames from its own run.', '']
     for g, names in groups.items():
