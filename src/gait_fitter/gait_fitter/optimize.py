@@ -106,10 +106,12 @@ def drive(opt: AskTell, f: Callable[[Any], float]) -> tuple[Any, float, int]:
         while True:
             x = opt.send(f(x))
     except StopIteration as e:
-        return e.value
+        result: tuple[Any, float, int] = e.value
+        return result
 
 
-def drive_gen(opt: AskTell, f_g: Callable[[Any], Generator[None, None, float]]) -> Generator[None, None, tuple]:
+def drive_gen(opt: AskTell, f_g: Callable[[Any], Generator[None, None, float]]
+              ) -> Generator[None, None, tuple[Any, float, int]]:
     """Run an ask/tell optimiser with a generator function ``f_g`` (``yield from``-able, returns the value)."""
     try:
         x = next(opt)
@@ -117,7 +119,8 @@ def drive_gen(opt: AskTell, f_g: Callable[[Any], Generator[None, None, float]]) 
             v = yield from f_g(x)
             x = opt.send(v)
     except StopIteration as e:
-        return e.value
+        result: tuple[Any, float, int] = e.value
+        return result
 
 
 def golden_max(f: Callable[[float], float], lo: float, hi: float, tol: float) -> tuple[float, float, int]:
@@ -158,7 +161,7 @@ def posterior_search(likelihood: Likelihood, x0: dict[str, float], prior: dict[s
     """
     tuned = [k for st in stages for k in st]
     x = dict(x0)
-    memo: dict[tuple, float] = {}
+    memo: dict[tuple[float, ...], float] = {}
     sd: dict[str, float] = {}
 
     def objective(v: dict[str, float]) -> Generator[None, None, float]:
@@ -176,7 +179,8 @@ def posterior_search(likelihood: Likelihood, x0: dict[str, float], prior: dict[s
             sp = np.array([spans.get(k, math.inf) for k in names])
             lo, hi = np.maximum(lo, cur - sp), np.minimum(hi, cur + sp)
 
-        def f_v(vec, names=names, base=x):
+        def f_v(vec: float | np.ndarray, names: list[str] = names, base: dict[str, float] = x
+                ) -> Generator[None, None, float]:
             if on_eval is not None:
                 on_eval(names)
             return objective({**base, **{k: float(val) for k, val in zip(names, np.atleast_1d(vec), strict=True)}})

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from typing import TypeVar, cast
 
 import numpy as np
 
@@ -39,8 +40,12 @@ from gait_fitter.motion import MotionModel
 from gait_fitter.optimize import drive_gen, golden_ask, nelder_mead_ask
 from gait_fitter.person import Person, ShapeKey
 from gait_fitter.scheduler import PLACEMENT, Job, Scheduler
-from gait_fitter.scoring import Scorer
+from gait_fitter.scoring import Scorer, Scoring
 from gait_fitter.timeline import KeyFrame, Timeline, Timing
+
+_T = TypeVar('_T')
+#: What a memo depends on: the timeline's version, its footprint count, the height and the camera.
+_MemoKey = tuple[int, int, float, int]
 
 _KAPPA_GRID = np.linspace(0.0, 3.0, 301)
 
@@ -57,19 +62,21 @@ class Placement:
         self.scorer = scorer
         self.scheduler = scheduler
         self.stats = scorer.stats
-        self._memos: dict[str, tuple] = {}
+        self._memos: dict[str, tuple[_MemoKey, object]] = {}
         self._kappa_tables: dict[tuple[ShapeKey, float, float, float], np.ndarray] = {}
+        #: Key frames (frame index) whose footprint step was rejected, and why (:meth:`implausible_step`).
+        self.step_rejections: dict[int, str] = {}
 
     @property
     def camera(self) -> CameraModel | None:
         return self.scorer.camera
 
     # -- heading and depth -----------------------------------------------------------------------------
-    def _memo(self, name: str, fn: Callable[[], object]):
+    def _memo(self, name: str, fn: Callable[[], _T]) -> _T:
         key = (self.timeline.version, len(self.timeline.footprints), self.person.height_m, id(self.camera))
         hit = self._memos.get(name)
         if hit is not None and hit[0] == key:
-            return hit[1]
+            return cast(_T, hit[1])  # stored by fn of the same name: one type per name
         v = fn()
         self._memos[name] = (key, v)
         return v
@@ -172,10 +179,61 @@ class Placement:
         return float(np.interp(kappa, _KAPPA_GRID, self._kappa_table(knee)))
 
     def kappa_of(self, kf: KeyFrame, knee: float, offsets: tuple[float, float] | None = None) -> float:
-        """Hip factor of key frame ``kf`` (1 without a step, and with ``prior_only``)."""
-        if math.isfinite(kf.step_m) and not self.config.prior_only:
-            return self.kappa_for_step(kf.step_m, knee, offsets)
-        return 1.0
+        """Hip factor of key frame ``kf`` (1 without a step, and with ``prior_only``): the posterior mean of
+        :meth:`kappa_posterior` where the step comes from footprints, the silhouette's estimate elsewhere."""
+        if self.config.prior_only or not math.isfinite(kf.step_m):
+            return 1.0
+        if kf.source == 'footprints':
+            return self.kappa_posterior(knee, offsets)[0]
+        return self.kappa_for_step(kf.step_m, knee, offsets)
+
+    def footprint_kappa(self, step_m: float, knee: float, offsets: tuple[float, float] | None = None
+                        ) -> tuple[float, float]:
+        """A footprint step as a measurement of kappa: ``(kappa, sd)``, the SD the step's (``footprint_step_sd_m``)
+        through the slope of the step in kappa."""
+        table = self._kappa_table(knee, offsets)
+        k = float(np.interp(step_m, table, _KAPPA_GRID))
+        h = 0.05
+        slope = (float(np.interp(k + h, _KAPPA_GRID, table)) - float(np.interp(k - h, _KAPPA_GRID, table))) / (2 * h)
+        return k, self.config.footprint_step_sd_m / max(slope, 1e-3)
+
+    def kappa_posterior(self, knee: float, offsets: tuple[float, float] | None = None) -> tuple[float, float]:
+        """``(mean, sd)`` of the person's hip factor: the Gaussian prior ``1 +- kappa_sd`` times one Gaussian
+        measurement per key frame whose step comes from the footprints (:meth:`footprint_kappa`; steps vary by
+        a few per cent within a walk, less than a step's measurement error, so they measure one factor)."""
+        sd0 = self.config.kappa_sd
+        prec, acc = 1.0 / sd0 ** 2, 1.0 / sd0 ** 2
+        for kf in self.timeline.key_frames:
+            if kf.source == 'footprints' and math.isfinite(kf.step_m):
+                k, sd = self.footprint_kappa(kf.step_m, knee, offsets)
+                prec += 1.0 / sd ** 2
+                acc += k / sd ** 2
+        return acc / prec, 1.0 / math.sqrt(prec)
+
+    def kappa_sd_at(self, tm: Timing, knee: float) -> float:
+        """Posterior SD of the kappa :meth:`pose_at` gives at timing ``tm``: :meth:`kappa_posterior`'s where every
+        key frame it blends has a footprint step; NaN where a silhouette estimate enters, and with ``prior_only``."""
+        if self.config.prior_only or not tm.kappa_w:
+            return math.nan
+        if all(k.source == 'footprints' and math.isfinite(k.step_m) for k, w in tm.kappa_w if w > 0):
+            return self.kappa_posterior(knee)[1]
+        return math.nan
+
+    def implausible_step(self, fr: Frame | None, step_m: float) -> str:
+        """Why a footprint step of ``step_m`` is not believed ('' if it is): its kappa lies more than
+        ``footprint_reject_sds`` SDs (prior and measurement) from the prior, or (with the key frame's silhouette
+        ``fr``) it differs from the feet spread of the mask by more than ``footprint_spread_tol_m``."""
+        c = self.config
+        knee = self.person.knee
+        k, sd = self.footprint_kappa(step_m, knee)
+        z = (k - 1.0) / math.hypot(c.kappa_sd, sd)
+        if abs(z) > c.footprint_reject_sds:
+            return f'footprint step {step_m:.2f} m: kappa {k:.2f} is {z:+.1f} SD from the prior'
+        if fr is not None and c.footprint_spread_tol_m > 0:
+            spread = self.silhouette_step(fr)
+            if spread is not None and abs(step_m - spread) > c.footprint_spread_tol_m:
+                return f'footprint step {step_m:.2f} m against {spread:.2f} m from the mask\'s feet spread'
+        return ''
 
     # -- poses ---------------------------------------------------------------------------------------
     def _key_frame_angles(self, kf: KeyFrame, kappa: float, knee: float) -> np.ndarray:
@@ -299,9 +357,14 @@ class Placement:
         if trail is not None and lead is not None:
             step = float(np.dot(lead - trail, u))
             if step > 0.05:
-                kf.step_m, kf.lead_xy, kf.trail_xy = step, lead, trail
-                kf.source = 'footprints'
-                return
+                why = self.implausible_step(self.timeline.frame(kf.index), step)
+                if not why:
+                    kf.step_m, kf.lead_xy, kf.trail_xy = step, lead, trail
+                    kf.source = 'footprints'
+                    self.step_rejections.pop(kf.index, None)
+                    return
+                self.step_rejections[kf.index] = why  # the silhouette's estimate instead, unanchored
+                trail = None
         if kf.sil_pending or (kf.source == 'silhouette' and not (trail is not None and kf.trail_xy is None)):
             return
         if kf.source == 'quick' and quick:
@@ -320,7 +383,28 @@ class Placement:
             kf.sil_pending = True
             self.scheduler.queue(PLACEMENT, self._step_search(fr, kf, yaw, *setup))
 
-    def _quick_step(self, fr: Frame, kf: KeyFrame, yaw: float, trail: np.ndarray | None):
+    def _feet_ends(self, fr: Frame, depth_root: float) -> np.ndarray:
+        """Floor points (2, 3) of the two ends of the mask's feet region at the near foot's depth."""
+        st, b = fr.silhouette, self.person.body
+        return self.scorer.cam.plane_point(np.array([[st.feet_lo_u, st.bottom_v], [st.feet_hi_u, st.bottom_v]]),
+                                           depth_root - b.hip_width_m / 2)
+
+    def silhouette_step(self, fr: Frame) -> float | None:
+        """Step (m) from the extent of the mask's feet region at key frame ``fr`` (trailing heel .. leading toe,
+        less a foot), None where the mask's feet are not on the floor."""
+        b = self.person.body
+        foot = self.scorer.cam.floor_point(np.array([fr.silhouette.feet_u, fr.silhouette.bottom_v]))
+        if not np.all(np.isfinite(foot)):
+            return None
+        line = self.walking_line()
+        depth_root = float(foot[1] + b.hip_width_m / 2) if line is None else line
+        ends = self._feet_ends(fr, depth_root)
+        if not np.all(np.isfinite(ends)):
+            return None
+        return float(abs(ends[1, 0] - ends[0, 0]) - b.foot_length_m)
+
+    def _quick_step(self, fr: Frame, kf: KeyFrame, yaw: float, trail: np.ndarray | None
+                    ) -> tuple[np.ndarray | None, float, float, float] | None:
         """Quick step of key frame ``kf`` from the extent of the mask's feet region (source 'quick'), the
         starting point of the RQI search; returns ``(trail, x_mid, depth_root, kappa0)`` or None."""
         cam, b, st = self.scorer.cam, self.person.body, fr.silhouette
@@ -334,8 +418,7 @@ class Placement:
             trail = None  # footprint inconsistent with the silhouette
         lo, hi = self.config.kappa_min, self.config.kappa_max
         # initial guess from the extent of the feet region: trailing heel .. leading toe
-        ends = cam.plane_point(np.array([[st.feet_lo_u, st.bottom_v], [st.feet_hi_u, st.bottom_v]]),
-                               depth_root - b.hip_width_m / 2)
+        ends = self._feet_ends(fr, depth_root)
         fwd = math.cos(yaw)
         toe_minus_heel = b.foot_length_m - 2 * b.heel_m
         x_mid = float(0.5 * (ends[0, 0] + ends[1, 0]) - 0.5 * toe_minus_heel * fwd)
@@ -361,14 +444,14 @@ class Placement:
             sc = self.scorer
             person = self.person
 
-            def f_kappa(k: float):
+            def f_kappa(k: float) -> Scoring:
                 self.stats['kappa_evals'] += 1
                 return (yield from sc.mean_score([(fr, self.key_frame_pose(kf, k, yaw, trail, x_mid, depth_root)[0])]))
 
             if c.prior_only:  # kappa held at 1: only the horizontal position (if unanchored) is searched
                 kappa = 1.0
                 if trail is None:
-                    def f1(x: float):
+                    def f1(x: float) -> Scoring:
                         self.stats['kappa_evals'] += 1
                         return (yield from sc.mean_score([(fr, self.key_frame_pose(kf, 1.0, yaw, None, x,
                                                                                    depth_root)[0])]))
@@ -377,7 +460,7 @@ class Placement:
             elif trail is not None:
                 kappa, _, _ = yield from drive_gen(golden_ask(lo, hi, c.search_tol), f_kappa)
             else:  # kappa and the horizontal position together
-                def f2(x: np.ndarray):
+                def f2(x: np.ndarray) -> Scoring:
                     self.stats['kappa_evals'] += 1
                     return (yield from sc.mean_score([(fr, self.key_frame_pose(kf, float(x[0]), yaw, None, float(x[1]),
                                                                                depth_root)[0])]))
@@ -395,7 +478,7 @@ class Placement:
                 r = c.key_frame_time_range_s
                 mid = 0.5 * (lead_xy + trail_xy)
 
-                def state_of(x: np.ndarray) -> tuple:
+                def state_of(x: np.ndarray) -> tuple[float, int, np.ndarray, np.ndarray]:
                     if c.prior_only:
                         x = np.r_[1.0, x]
                     step = self.step_for_kappa(float(x[0]), person.knee)
@@ -405,7 +488,7 @@ class Placement:
                     m = mid + float(x[2]) * u
                     return step, t, m - 0.5 * step * u, m + 0.5 * step * u
 
-                def f3(x: np.ndarray):
+                def f3(x: np.ndarray) -> Scoring:
                     old = (kf.step_m, kf.t, kf.trail_xy, kf.lead_xy)
                     kf.step_m, kf.t, kf.trail_xy, kf.lead_xy = state_of(x)
                     poses = [(f, self.frame_pose(f, person.knee, person.shoulder, person.elbow)) for f in near]

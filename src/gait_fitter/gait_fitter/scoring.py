@@ -22,7 +22,7 @@ frame (a parabola through them, the step bounded by ``phase_step``).
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Generator
+from collections.abc import Callable, Generator, Hashable
 from dataclasses import replace
 from typing import TYPE_CHECKING
 
@@ -56,7 +56,7 @@ class Scorer:
         self.stats = stats
         self.camera = camera
         self._factor: int | None = None
-        self._renderers: dict[tuple, tuple[CameraModel | None, SilhouetteRenderer]] = {}
+        self._renderers: dict[tuple[Hashable, ...], tuple[CameraModel | None, SilhouetteRenderer]] = {}
 
     # -- resolution and renderers ------------------------------------------------------------------
     def note_frame(self, fr: Frame) -> None:
@@ -83,7 +83,7 @@ class Scorer:
         """The automatic divisor has been decided (a whole silhouette was seen)."""
         return self._factor is not None
 
-    def _cached(self, key: tuple, make: Callable[[], SilhouetteRenderer]) -> SilhouetteRenderer:
+    def _cached(self, key: tuple[Hashable, ...], make: Callable[[], SilhouetteRenderer]) -> SilhouetteRenderer:
         hit = self._renderers.get(key)
         if hit is not None and hit[0] is self.camera:
             return hit[1]

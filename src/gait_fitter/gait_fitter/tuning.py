@@ -156,7 +156,7 @@ class Tuner:
             complete = tl.frames_after_complete(kf)
             knee, sh, el = p.knee, p.shoulder, p.elbow
 
-            def f_t(d: float):
+            def f_t(d: float) -> Generator[None, None, float]:
                 old = kf.t
                 kf.t = kf.stamp + int(round(d * 1e9))
                 poses = [(f, pl.frame_pose(f, knee, sh, el)) for f in near]
@@ -283,7 +283,8 @@ class Tuner:
         return float(np.mean(vals)) if vals else 0.0
 
     def _posterior_search(self, frames: list[tuple[Frame, Timing]], spans: dict[str, float] | None, *,
-                          confidence: bool, width: bool) -> Generator[None, None, tuple[dict, dict | None]]:
+                          confidence: bool, width: bool
+                          ) -> Generator[None, None, tuple[dict[str, float], dict[str, float] | None]]:
         """The factors by :func:`~gait_fitter.optimize.posterior_search` over the search frames, in stages: the
         girth (``width``), the knee factor with the hip / knee offsets (``tune_leg_offsets``), the shoulder and
         elbow factors with the shoulder offset (``tune_shoulder_offset``). Returns the values and, with
