@@ -49,10 +49,11 @@ import shutil
 import sys
 import tempfile
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import Future, ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from multiprocessing import get_context
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -66,8 +67,8 @@ LABELS = {'prior_true': 'prior, true phase', 'prior_contact': 'prior, true conta
           'offline': 'tuned offline',
           'live': 'tuned live', 'per_frame': 'per-frame'}
 #: The ``process`` rows: keyword arguments of process_bag (``mode`` goes into the fitter's parameters).
-PROCESS_ROWS = {'prior': {'prior_only': True}, 'offline': {}, 'live': {'online': True},
-                'per_frame': {'mode': 'per_frame'}}
+PROCESS_ROWS: dict[str, dict[str, Any]] = {'prior': {'prior_only': True}, 'offline': {}, 'live': {'online': True},
+                                           'per_frame': {'mode': 'per_frame'}}
 #: Targets on the mocap_renders sequences (deg, IoU, F1).
 TARGETS = {'no_worse_deg': 0.2, 'hip_knee_mean': 5.0, 'hip_knee_each': 7.0, 'shoulder_elbow_mean': 8.0,
            'shoulder_elbow_each': 10.0, 'f1': 0.95, 'iou': 0.75, 'dev_f1': 1.0}
@@ -91,7 +92,7 @@ class Sequence:
     #: A folder with frames/, masks/, camera.yaml, gt.json (rendered into the work folder when ``render`` is set).
     folder: Path | None = None
     #: ('capsule' | 'synthetic', kwargs) to render the folder first.
-    render: tuple | None = None
+    render: tuple[str, dict[str, Any]] | None = None
     #: Footage for import (video or image folder) and its masks / empty-scene clip, for labelled walks.
     source: Path | None = None
     masks: Path | None = None
@@ -195,6 +196,9 @@ def _render(seq: Sequence, out: Path) -> Path:
     """Draw a rendered sequence's folder (frames, masks, camera.yaml, gt.json); returns it."""
     from gait_sim import render_folder
 
+    if seq.render is None:
+        msg = f'{seq.name} is not a rendered sequence'
+        raise ValueError(msg)
     kind, kw = seq.render
     cam = render_camera()
     if kind == 'capsule':
@@ -295,6 +299,9 @@ def run_row(seq: Sequence, row: str, prep: dict, work: Path) -> dict:
         res = labelled_score(out, seq.labels)
     n = max(summary.frames_in, 1)
     t = summary.stage_cpu_s
+    if t is None:
+        msg = 'process_bag returned a summary without per-stage CPU times'
+        raise RuntimeError(msg)
     res['cpu_ms'] = {'tracker': 1e3 * t.tracker / n, 'keyframes': 1e3 * t.keyframes / n, 'fitter': 1e3 * t.fitter / n,
                      'total': 1e3 * (t.tracker + t.keyframes + t.fitter) / n}
     res['wall_s'] = summary.wall_s
@@ -328,7 +335,8 @@ def run_all(seqs: list[Sequence], *, rows: tuple[str, ...], work: Path, jobs: in
     order = sorted(proc_rows, key=lambda r: ('per_frame', 'live', 'offline', 'prior').index(r))
     ctx = get_context('spawn')
     with ProcessPoolExecutor(max_workers=max(1, jobs), mp_context=ctx) as pool:
-        pending = {pool.submit(_prepare_job, s, str(work)): (s.name, 'import') for s in seqs}
+        pending: dict[Future[tuple[str, dict] | tuple[str, str, dict]], tuple[str, str]] = {
+            pool.submit(_prepare_job, s, str(work)): (s.name, 'import') for s in seqs}
         while pending:
             fut = next(as_completed(pending))
             what = pending.pop(fut)
@@ -393,7 +401,7 @@ def group_means(results: dict, names: list[str], rows: tuple[str, ...]) -> dict:
         rs = [results[n]['rows'][row] for n in names if row in results[n]['rows']]
         if not rs:
             continue
-        m = {k: _mean([r.get(k, math.nan) for r in rs]) for k in ('hip_knee', 'shoulder_elbow', 'iou')}
+        m: dict[str, Any] = {k: _mean([r.get(k, math.nan) for r in rs]) for k in ('hip_knee', 'shoulder_elbow', 'iou')}
         m['rmse'] = {j: _mean([r['rmse'][j] for r in rs if 'rmse' in r]) for j in fit_score.JOINTS}
         m['f1'] = _mean([r['key_frames']['f1'] for r in rs if 'key_frames' in r])
         m['cpu_ms'] = _mean([r['cpu_ms']['total'] for r in rs if 'cpu_ms' in r])
@@ -548,11 +556,18 @@ def overlay_plot(results: dict, name: str, path: Path) -> None:
     colours = {'prior': (200, 80, 200), 'offline': (40, 200, 40), 'live': (200, 140, 0), 'per_frame': (0, 140, 255)}
     outlines = {r: results[name]['rows'][r]['overlay_masks'] for r in PLOT_ROWS
                 if 'overlay_masks' in results[name]['rows'].get(r, {})}
+    def imread(path: Path, flags: int) -> np.ndarray:
+        img = cv2.imread(str(path), flags)
+        if img is None:
+            msg = f'cannot read {path}'
+            raise FileNotFoundError(msg)
+        return img
+
     tiles = []
-    sil = {i: cv2.imread(str(folder / 'masks' / f'{i:05d}.png'), cv2.IMREAD_GRAYSCALE) > 127 for i in frames}
+    sil = {i: imread(folder / 'masks' / f'{i:05d}.png', cv2.IMREAD_GRAYSCALE) > 127 for i in frames}
     rows_any = np.flatnonzero(np.any([m.any(axis=1) for m in sil.values()], axis=0))
     for i in frames:
-        img = cv2.imread(str(folder / 'frames' / f'{i:05d}.jpg'))
+        img = imread(folder / 'frames' / f'{i:05d}.jpg', cv2.IMREAD_COLOR)
         m = sil[i]
         for r, by_frame in outlines.items():
             mm = by_frame.get(i)
