@@ -341,7 +341,7 @@ class Background:
     #: Built from footage: median image shift (px) between consecutive frames used (:func:`camera_shift`);
     #: a static camera gives ~0 px. None for an empty-scene clip or a rolling background.
     camera_shift_px: float | None = None
-    _grid: dict = field(default_factory=dict, repr=False, compare=False)
+    _grid: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = field(default_factory=dict, repr=False, compare=False)
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -517,7 +517,8 @@ def estimate_gain(frame: np.ndarray, background: Background, config: SegmenterCo
         config.gain_confident_fraction * config.var_threshold)
     if np.count_nonzero(conf) >= _GAIN_MIN_PIXELS:
         g = np.clip(np.median(ratio[:, conf], axis=1), lo, hi)
-    return g.astype(np.float32)
+    gain: np.ndarray = g.astype(np.float32)
+    return gain
 
 
 def classify(frame: np.ndarray, background: Background, config: SegmenterConfig = SegmenterConfig(), *,
@@ -609,7 +610,7 @@ def select_person(mask: np.ndarray, config: SegmenterConfig = SegmenterConfig())
 
 
 def clean_mask(foreground: np.ndarray, config: SegmenterConfig = SegmenterConfig(), *,
-               selection: list | None = None) -> np.ndarray:
+               selection: list[Selection] | None = None) -> np.ndarray:
     """Morphology, person blob selection and hole filling (steps 4-6 of the module docstring).
 
     Parameters

@@ -248,7 +248,8 @@ def corner_strength(image: np.ndarray, *, sigma: float = 1.0, window_px: int = 5
     b = cv2.boxFilter(ix * iy, cv2.CV_32F, k, borderType=cv2.BORDER_REFLECT)
     c = cv2.boxFilter(iy * iy, cv2.CV_32F, k, borderType=cv2.BORDER_REFLECT)
     lam = 0.5 * (a + c) - np.sqrt(0.25 * (a - c) ** 2 + b * b)
-    return np.maximum(lam, 0.0)
+    strength: np.ndarray = np.maximum(lam, 0.0)
+    return strength
 
 
 def select_corners(strength: np.ndarray, region: np.ndarray | None = None, *, window_px: int = 5,
@@ -356,7 +357,8 @@ def _apply_h(H: np.ndarray, pts: np.ndarray) -> np.ndarray:
     """(N, 2) points through the 3x3 homography ``H`` -> (N, 2) float64."""
     p = np.asarray(pts, dtype=np.float64).reshape(-1, 2)
     q = p @ H[:, :2].T + H[:, 2]
-    return q[:, :2] / q[:, 2:3]
+    out: np.ndarray = q[:, :2] / q[:, 2:3]
+    return out
 
 
 def _largest_blob(mask: np.ndarray) -> np.ndarray:
@@ -365,14 +367,16 @@ def _largest_blob(mask: np.ndarray) -> np.ndarray:
     if n <= 2:
         return mask
     biggest = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
-    return labels == biggest
+    blob: np.ndarray = labels == biggest
+    return blob
 
 
 def _inside(pts: np.ndarray, mask: np.ndarray) -> np.ndarray:
     h, w = mask.shape
     xi = np.clip(np.rint(pts[:, 0]).astype(np.int64), 0, w - 1)
     yi = np.clip(np.rint(pts[:, 1]).astype(np.int64), 0, h - 1)
-    return mask[yi, xi]
+    inside: np.ndarray = mask[yi, xi]
+    return inside
 
 
 # -- the tracker ------------------------------------------------------------------------------------------
@@ -568,10 +572,12 @@ class FeatureTracker:
         if H_step is None:
             return H_prev
         H = H_prev @ H_step
-        return H / H[2, 2]
+        H_new: np.ndarray = H / H[2, 2]
+        return H_new
 
     def _fit_homography(self, src: np.ndarray, dst: np.ndarray, method: int) -> np.ndarray | None:
         cfg = self.config
+        H: np.ndarray | None
         if method == cv2.LMEDS:
             H, inl = cv2.findHomography(src.astype(np.float64), dst.astype(np.float64), cv2.LMEDS)
         else:
@@ -599,7 +605,8 @@ class FeatureTracker:
         if not len(self._pts):
             return np.zeros(0, bool)
         d = np.linalg.norm(self._hist - self._hist[:, -1:, :], axis=2).max(axis=1)
-        return (self._ages >= cfg.static_frames) & (d < cfg.static_px)
+        static: np.ndarray = (self._ages >= cfg.static_frames) & (d < cfg.static_px)
+        return static
 
     def _person_flags(self, region: np.ndarray | None) -> np.ndarray:
         if not len(self._pts):
@@ -607,7 +614,8 @@ class FeatureTracker:
         static = self._static_flags()
         if region is None:
             return ~static
-        return _inside(self._pts, region) & ~static
+        person: np.ndarray = _inside(self._pts, region) & ~static
+        return person
 
     def _detect(self, gray: np.ndarray, region: np.ndarray | None, *, person_region: bool) -> None:
         cfg = self.config
@@ -641,7 +649,7 @@ class FeatureTracker:
                     person: np.ndarray) -> np.ndarray:
         cfg = self.config
         n = len(self._pts)
-        head = np.zeros(n, bool)
+        head: np.ndarray = np.zeros(n, bool)
         if n == 0:
             return head
         static = self._static_flags()
@@ -658,7 +666,8 @@ class FeatureTracker:
             on = _inside(self._pts, mask) | person
             x0, x1 = float(xs.min()), float(xs.max())
             within = (self._pts[:, 0] >= x0 - cfg.mask_dilate_px) & (self._pts[:, 0] <= x1 + cfg.mask_dilate_px)
-            return on & within & (self._pts[:, 1] <= limit) & (self._pts[:, 1] >= top - cfg.mask_dilate_px)
+            head = on & within & (self._pts[:, 1] <= limit) & (self._pts[:, 1] >= top - cfg.mask_dilate_px)
+            return head
         # No mask: keep the previous head tracks while they live and move ...
         head = self._member & ~static
         if head.any():
