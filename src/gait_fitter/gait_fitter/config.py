@@ -100,6 +100,18 @@ class FitterConfig:
     shoulder_offset_sd_deg: float = ranged(8.6, 0.0, lo_open=True)
     hip_offset_sd_deg: float = ranged(6.0, 0.0, lo_open=True)
     knee_offset_sd_deg: float = ranged(4.8, 0.0, lo_open=True)
+    #: Hip factor kappa (the closed chain): a Gaussian prior 1 +- kappa_sd, from the CGM2.3 corridor of the thigh
+    #: angle (the band's SD at peak flexion and extension, 4.8 and 6.1 deg, over the 40.3 deg range), times one
+    #: measurement per footprint step whose SD is footprint_step_sd_m (the two footprints' image positions on the
+    #: floor, a pixel ~1 cm at 5 m, and the contact point along the foot) through the step's slope in kappa.
+    kappa_sd: float = ranged(0.14, 0.0, lo_open=True)
+    footprint_step_sd_m: float = ranged(0.04, 0.0, lo_open=True)
+    #: A footprint step is not believed (the silhouette's estimate instead, the reason in
+    #: ``Placement.step_rejections``) when its kappa lies more than footprint_reject_sds SDs (prior and
+    #: measurement together) from 1, or when it differs from the mask's feet spread at the key frame by more
+    #: than footprint_spread_tol_m (0: no such check).
+    footprint_reject_sds: float = ranged(4.0, 0.0, lo_open=True)
+    footprint_spread_tol_m: float = ranged(0.25, 0.0)
     #: Prior SD of the girth factors (``width`` and the torso / arm / leg girths; an anthropometric estimate:
     #: girths vary by about 10 % between adults, more in clothes).
     width_sd: float = ranged(0.12, 0.0, lo_open=True)

@@ -98,6 +98,8 @@ class FitResult:
     shoulder_offset_sd: float = math.nan
     hip_offset_sd: float = math.nan
     knee_offset_sd: float = math.nan
+    #: Posterior SD of kappa (footprint steps and the prior); NaN where a silhouette estimate enters.
+    kappa_sd: float = math.nan
 
 
 @dataclass(frozen=True)

@@ -303,7 +303,7 @@ class GaitFitter:
         sd = {k: p.factor_sd.get(n, math.nan) for k, n in _SD_FIELDS.items()}
         return FitResult(fr.index, fr.stamp, True, 'none', detail, tm.timing, pose, model, self.scorer.full_rqi(fr, model),
                          tm.phase_abs % 1.0, kappa, p.knee, p.shoulder, p.elbow, tm.prev, tm.next, p.height_m,
-                         p.shoulder_offset, p.hip_offset, p.knee_offset, **sd)
+                         p.shoulder_offset, p.hip_offset, p.knee_offset, **sd, kappa_sd=pl.kappa_sd_at(tm, p.knee))
 
 
 __all__ = ['CORRECTIONS', 'MODES', 'OFFLINE_OVERRIDES', 'RELEASES', 'STAT_KEYS', 'TIMING_AFTER', 'TIMING_BEFORE',

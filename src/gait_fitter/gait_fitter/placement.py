@@ -224,8 +224,9 @@ class Placement:
         ``footprint_reject_sds`` SDs (prior and measurement) from the prior, or (with the key frame's silhouette
         ``fr``) it differs from the feet spread of the mask by more than ``footprint_spread_tol_m``."""
         c = self.config
-        knee = self.person.knee
-        k, sd = self.footprint_kappa(step_m, knee)
+        if c.prior_only:
+            return ''  # kappa held at 1: every footprint is kept (the reference placement)
+        k, sd = self.footprint_kappa(step_m, self.person.knee)
         z = (k - 1.0) / math.hypot(c.kappa_sd, sd)
         if abs(z) > c.footprint_reject_sds:
             return f'footprint step {step_m:.2f} m: kappa {k:.2f} is {z:+.1f} SD from the prior'

@@ -266,7 +266,7 @@ class FitterProcessor:
         m.timing = r.timing
         for name in ('rqi', 'phase', 'kappa', 'knee_scale', 'shoulder_scale', 'elbow_scale', 'person_height_m',
                      'shoulder_offset', 'hip_offset', 'knee_offset', 'knee_scale_sd', 'shoulder_scale_sd',
-                     'elbow_scale_sd', 'shoulder_offset_sd', 'hip_offset_sd', 'knee_offset_sd'):
+                     'elbow_scale_sd', 'shoulder_offset_sd', 'hip_offset_sd', 'knee_offset_sd', 'kappa_sd'):
             v = getattr(r, name)
             setattr(m, name, float(v) if v is not None else math.nan)
         m.prev_key_frame_index = int(r.prev_key_frame_index)

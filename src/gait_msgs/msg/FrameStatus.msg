@@ -50,3 +50,4 @@ float64 elbow_scale_sd          # posterior SD of elbow_scale (factor units)
 float64 shoulder_offset_sd      # posterior SD of shoulder_offset (rad)
 float64 hip_offset_sd           # posterior SD of hip_offset (rad)
 float64 knee_offset_sd          # posterior SD of knee_offset (rad)
+float64 kappa_sd                # posterior SD of kappa (prior + footprint steps); NaN where a silhouette estimate enters
