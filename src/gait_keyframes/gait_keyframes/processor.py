@@ -1,5 +1,8 @@
 """Message-level key-frame stage: Tracks + masks in; GaitCycle per frame, KeyFrame and Footprint events out.
 
+Events come from two online detectors with the same lag: the head/shoulder trajectory's (``events.py``) and
+the masks' feet spread's (``support.py``); the feet spread decides wherever silhouettes show it moving.
+
 No rclpy graph: the live node and the offline pipeline drive this same object.
 """
 
@@ -58,7 +61,7 @@ class KeyframeProcessor:
                  camera_height_m: float = 1.0, camera_pitch_rad: float = 0.0,
                  support: SupportConfig | None = None) -> None:
         self.event_config = events or EventConfig()
-        self.support = DoubleSupportRefiner(support)
+        self.support = DoubleSupportRefiner(support, self.event_config)
         self.footprint_config = footprints or FootprintConfig()
         self.events = GaitEventDetector(self.event_config)
         self.feet = FootprintDetector(self.footprint_config)
@@ -78,6 +81,8 @@ class KeyframeProcessor:
         # gap to them; messages use Tracks.frame_index. This maps one to the other (bounded).
         self.clock = FrameClock()
         self._frames: OrderedDict[int, int] = OrderedDict()
+        # Detector frame of the last key frame / peak published (the two event sources are merged).
+        self._last_emitted: dict[str, int] = {}
 
     @property
     def pending(self) -> int:
@@ -98,7 +103,7 @@ class KeyframeProcessor:
         if footprints is not None:
             self.footprint_config = footprints
         self.events = GaitEventDetector(self.event_config)
-        self.support = DoubleSupportRefiner(support or self.support.config)
+        self.support = DoubleSupportRefiner(support or self.support.config, self.event_config)
         self._restart_detection()
 
     def reset(self, *, keep_masks_near_ns: int | None = None) -> None:
@@ -115,6 +120,7 @@ class KeyframeProcessor:
         self._key_frames.clear()
         self._footprints.clear()
         self._peaks.clear()
+        self._last_emitted.clear()
 
     def on_camera_info(self, msg) -> None:
         try:
@@ -159,9 +165,8 @@ class KeyframeProcessor:
         """End of the stream: release everything and decide the events the lag still held back."""
         out = self._release(self.sync.flush())
         frame_id = self._last_frame_id
-        for ev in self.events.flush():
+        for ev in self._merge(self.events.flush(), self.support.flush()):
             if ev.kind == KEY_FRAME:
-                ev = self.support.refine(ev)
                 out.key_frames.append(self._key_frame_msg(ev, frame_id))
                 self.counters.key_frames += 1
             elif ev.kind == PEAK:
@@ -191,7 +196,7 @@ class KeyframeProcessor:
             while len(self._frames) > 512:
                 self._frames.popitem(last=False)
         y = float(tracks.trajectory_y) if (tracks.has_trajectory and not stamp_problem) else math.nan
-        events: list[GaitEvent] = [] if stamp_problem else self.events.step(index, stamp, y)
+        traj_events: list[GaitEvent] = [] if stamp_problem else self.events.step(index, stamp, y)
 
         mask = None
         if mask_msg is not None and tracks.status == 'ok':
@@ -199,14 +204,13 @@ class KeyframeProcessor:
                 mask = mask_msg_to_bool(mask_msg)
             except ImageError:
                 mask = None
-        if not stamp_problem:
-            self.support.add(index, stamp, mask)
+        spread_events = [] if stamp_problem else self.support.add(index, stamp, mask)
+        events = self._merge(traj_events, spread_events)
         H = np.asarray(tracks.homography, dtype=float).reshape(3, 3)
         new_feet: list[Footprint] = [] if stamp_problem else list(self.feet.step(index, stamp, mask, H))
 
         for ev in events:
             if ev.kind == KEY_FRAME:
-                ev = self.support.refine(ev)
                 out.key_frames.append(self._key_frame_msg(ev, tracks.header.frame_id))
                 self.counters.key_frames += 1
             elif ev.kind == PEAK:
@@ -218,6 +222,33 @@ class KeyframeProcessor:
             self.counters.footprints += 1
         out.cycles.append(self._cycle_msg(tracks, y))
         self.counters.by_status[tracks.status] = self.counters.by_status.get(tracks.status, 0) + 1
+
+    def _merge(self, trajectory: list[GaitEvent], spread: list[GaitEvent]) -> list[GaitEvent]:
+        """The events to publish, in frame order, from the trajectory's and the feet spread's detectors.
+
+        Where silhouettes exist and the feet spread moves, the feet-spread events are the key frames and
+        peaks; a trajectory event is kept only elsewhere (``DoubleSupportRefiner.covers``). Key frames are
+        refined to the widest feet. Two events of one kind closer than ``min_separation_frames`` are never
+        both published.
+        """
+        events = [e for e in trajectory if not self.support.covers(e.frame_index)] + list(spread)
+        # (a feet-spread key frame moves to the widest-feet frame itself, as its extremum is smoothed)
+        events = [self.support.refine(e) if e.kind == KEY_FRAME else e for e in events]
+        out = []
+        for ev in sorted(events, key=lambda e: e.frame_index):
+            last = self._last_emitted.get(ev.kind)
+            if last is not None and abs(ev.frame_index - last) < self.event_config.min_separation_frames:
+                continue
+            self._last_emitted[ev.kind] = ev.frame_index
+            out.append(ev)
+        return out
+
+    def _half_period_s(self) -> float | None:
+        """Median spacing (s) of the recent published key frames; None until two."""
+        stamps = np.asarray([stamp_to_ns(k.header.stamp) for k in self._key_frames], dtype=np.int64)
+        d = np.diff(stamps).astype(float) * 1e-9
+        d = d[d > 0]
+        return float(np.median(d)) if d.size else None
 
     def _frame(self, t: int) -> int:
         """Tracks.frame_index of detector frame ``t`` (the nearest frame that arrived, for a gap)."""
@@ -285,10 +316,9 @@ class KeyframeProcessor:
         m.footprints = list(self._footprints)
         m.peak_frame_indices = [p[0] for p in self._peaks]
         m.peak_stamps_ns = [p[1] for p in self._peaks]
-        hp = self.events.half_period_s()
+        hp = self._half_period_s()
         m.half_period_s = float(hp) if hp else math.nan
-        cad = self.events.cadence_steps_per_min()
-        m.cadence_steps_per_min = float(cad) if cad else math.nan
+        m.cadence_steps_per_min = 60.0 / hp if hp else math.nan
         m.lag_frames = int(self.events.lag_frames + self.support.config.window_frames)
         return m
 

@@ -10,6 +10,7 @@ from sensor_msgs.msg import Image
 from gait_common.msgconv import set_stamp
 from gait_keyframes.events import EventConfig
 from gait_keyframes.processor import KeyframeProcessor
+from gait_keyframes.support import SupportConfig
 from gait_msgs.msg import Tracks
 
 START_NS = 1_000_000_000_000
@@ -51,7 +52,7 @@ class Spy(KeyframeProcessor):
 
         def add(index, stamp, mask):
             self.masks_used += mask is not None
-            support_add(index, stamp, mask)
+            return support_add(index, stamp, mask)
         self.support.add = add
 
 
@@ -139,4 +140,73 @@ def test_after_reconfigure_events_carry_the_frame_indices_of_the_stream():
     kfs = [k.frame_index for k in cycles[-1].key_frames]
     assert len(kfs) >= 4 and all(60 <= k < 180 for k in kfs)
     # Valleys of the bob (image y maximum) are at multiples of 2 * HALF frames.
+    assert all(min(k % (2 * HALF), 2 * HALF - k % (2 * HALF)) <= 1 for k in kfs), kfs
+
+
+# A walker bent forward: the head bobs once per stride (every other step), its lowest point near a
+# mid-stance, while the feet spread peaks at every double support.
+STEP = 16  # frames per step
+KEY0 = 4  # first double support (widest feet)
+
+
+def _bent_tracks(i: int) -> Tracks:
+    m = _tracks(i)
+    m.trajectory_y = 100.0 + 4.0 * math.cos(2 * math.pi * (i - KEY0 - STEP // 2) / (2 * STEP))
+    return m
+
+
+def _feet_mask(i: int) -> Image:
+    spread = round(40 + 30 * math.cos(2 * math.pi * (i - KEY0) / STEP))
+    a = np.zeros((100, 200), np.uint8)
+    a[10:80, 95:105] = 255  # body
+    a[80:100, 100 - spread // 2:100 - spread // 2 + 6] = 255  # rear foot
+    a[80:100, 100 + spread // 2 - 6:100 + spread // 2] = 255  # front foot
+    m = Image()
+    set_stamp(m.header.stamp, START_NS + i * PERIOD_NS)
+    m.height, m.width, m.encoding, m.step = 100, 200, 'mono8', 200
+    m.data = a.tobytes()
+    return m
+
+
+def _run_bent(p: KeyframeProcessor, n: int = 150):
+    key_frames, cycles = [], []
+    for i in range(n):
+        out = p.on_mask(_feet_mask(i))
+        out.extend(p.on_tracks(_bent_tracks(i)))
+        key_frames += [k.frame_index for k in out.key_frames]
+        cycles += out.cycles
+    out = p.flush()
+    key_frames += [k.frame_index for k in out.key_frames]
+    return key_frames, sorted({f for c in cycles for f in c.peak_frame_indices}), cycles
+
+
+def _near(found, truth, tol=1):
+    return [t for t in truth if any(abs(f - t) <= tol for f in found)]
+
+
+def test_key_frames_and_peaks_come_from_the_feet_spread_where_silhouettes_exist():
+    """Double support is the widest feet by definition: a head that bobs at the stride frequency does not
+    move the key frames off it, nor drop every other one."""
+    true_keys = list(range(KEY0, 150, STEP))
+    true_mid = list(range(KEY0 + STEP // 2, 150, STEP))
+    kfs, peaks, cycles = _run_bent(KeyframeProcessor())
+    # The detector needs a few frames before the first event; every double support after that is found.
+    expected = [t for t in true_keys if 10 <= t < 140]
+    assert _near(kfs, expected) == expected, kfs
+    assert all(any(abs(k - t) <= 1 for t in true_keys) for k in kfs), kfs
+    assert _near(peaks, [t for t in true_mid if t >= 10 and t < 140]) == [t for t in true_mid if 10 <= t < 140]
+    assert all(any(abs(p - t) <= 1 for t in true_mid) for p in peaks), peaks
+    # The published half period is the key-frame spacing, one step.
+    assert abs(cycles[-1].half_period_s - STEP * PERIOD_NS * 1e-9) < 0.01
+    # The same walk without the feet-spread events: the trajectory alone gets the key frames wrong.
+    kfs_off, _, _ = _run_bent(KeyframeProcessor(support=SupportConfig(detect_events=False)))
+    assert len(_near(kfs_off, expected)) <= len(expected) // 2, kfs_off
+
+
+def test_a_still_feet_region_leaves_the_events_to_the_trajectory():
+    """The plain test walk's silhouette does not change: its feet spread is flat, so the trajectory decides."""
+    p = KeyframeProcessor()
+    cycles = _feed(p, range(120))
+    kfs = [k.frame_index for k in cycles[-1].key_frames]
+    assert len(kfs) >= 3
     assert all(min(k % (2 * HALF), 2 * HALF - k % (2 * HALF)) <= 1 for k in kfs), kfs

@@ -50,3 +50,34 @@ def test_history_is_bounded_and_config_checked():
         SupportConfig(window_frames=-1)
     with pytest.raises(ConfigError, match='foot_region_fraction'):
         SupportConfig(foot_region_fraction=0.0)
+
+
+def test_spread_events_stand_for_the_trajectory_only_where_the_feet_move():
+    """A walking feet spread covers its frames; a still one, noise alone, or no silhouette does not."""
+    rng = np.random.default_rng(0)
+    walking, still, none = DoubleSupportRefiner(), DoubleSupportRefiner(), DoubleSupportRefiner()
+    for f in range(60):
+        walking.add(f, f, walker(round(40 + 30 * np.cos(2 * np.pi * f / 16))))
+        still.add(f, f, walker(40 + 2 * int(rng.integers(-1, 2))))
+        none.add(f, f, None)
+    assert walking.covers(40) and not walking.covers(80)
+    assert not still.covers(40)
+    assert not none.covers(40)
+    off = DoubleSupportRefiner(SupportConfig(detect_events=False))
+    for f in range(60):
+        assert off.add(f, f, walker(round(40 + 30 * np.cos(2 * np.pi * f / 16)))) == []
+    assert not off.covers(40)
+
+
+def test_feet_spread_events_are_its_maxima_and_minima():
+    r = DoubleSupportRefiner()
+    events = []
+    for f in range(80):
+        events += r.add(f, 1000 + f, walker(round(40 + 30 * np.cos(2 * np.pi * (f - 4) / 16))))
+    events += r.flush()
+    keys = [e.frame_index for e in events if e.kind == 'key_frame']
+    mids = [e.frame_index for e in events if e.kind == 'peak']
+    assert keys and mids
+    assert all(min((k - 4) % 16, 16 - (k - 4) % 16) <= 1 for k in keys), keys
+    assert all(min((m - 12) % 16, 16 - (m - 12) % 16) <= 1 for m in mids), mids
+    assert len(keys) >= 4 and len(mids) >= 4
