@@ -11,10 +11,11 @@ Key-frame mode (the paper) is done by parts, each in its module, on one shared :
 * :mod:`gait_fitter.timeline`: the frames, key frames and footprints of the current pass, turns, the half
   period, and each frame's phase and pivot foot;
 * :mod:`gait_fitter.placement`: heading, walking-line depth, the feet and step at each key frame (the hip
-  factor kappa from the footprints' closed chain, or from the silhouette until they come), the height, and
+  factor kappa: the footprint steps of the closed chain pooled with its prior, or from the silhouette until
+  they come or where a footprint step is implausible), the height, and
   each frame's pose;
 * :mod:`gait_fitter.tuning`: the searches that tune the model to the person: leg assignment, key instants,
-  and the girth, knee, shoulder and elbow factors and shoulder offset by RQI;
+  and the build, girth, knee, shoulder and elbow factors and offsets by a posterior (prior and RQI);
 * :mod:`gait_fitter.scheduler`: those searches run as generators within ``search_budget`` renders per step;
 * :mod:`gait_fitter.scoring`: renders, the RQI, the template alignment, and the per-frame slide and phase
   correction;

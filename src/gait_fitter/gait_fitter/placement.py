@@ -3,7 +3,12 @@
 Hip (closed chain). At key frame i both feet are on the floor: the two footprints of that double support (the
 trailing one, planted at key frame i - 1, and the leading one, planted at i) give the step length on the
 floor, and the inverse of the body model (``MotionModel.kappa_for_step``; here a tabulated version of it, so
-kappa follows the knee factor cheaply) gives ``kappa_i``. When the leading footprint is not confirmed yet
+kappa follows the knee factor cheaply) gives a measurement of kappa, its SD the step's (``footprint_step_sd_m``)
+through the step's slope in kappa. The kappa of every such key frame is the posterior mean of those measurements
+and the prior 1 +- ``kappa_sd`` (:meth:`Placement.kappa_posterior`; one factor per person, as steps vary less
+within a walk than a step is measured). A footprint step far outside the prior, or against the mask's feet
+spread at the key frame, is rejected (:meth:`Placement.implausible_step`, the reason kept in
+``step_rejections``) for the silhouette's estimate. When the leading footprint is not confirmed yet
 (online it comes about a quarter cycle after the key frame) the step is measured from the silhouette: first
 the quick estimate from the extent of the mask's feet region (source 'quick'), then the kappa (and, without any
 anchor, the feet midpoint) maximising the RQI at the key frame, then jointly with the key instant over the
