@@ -247,6 +247,10 @@ class GaitFitter:
     def _drop_jobs(self) -> None:
         self.scheduler.drop()
         self.tuner.jobs_dropped()
+        # A search dropped before it started never clears its key frame's flag: clear them all, so that
+        # the key frames are searched again.
+        for kf in self.timeline.key_frames:
+            kf.sil_pending = kf.time_pending = False
 
     def _prepare(self) -> None:
         """Bring the key-frame records (height, feet, step) up to date and queue the searches they need.

@@ -634,3 +634,22 @@ def test_prior_only_holds_every_factor_and_kappa_at_the_prior(footprints):
         untuned = GaitFitter(_config(walk, tune_factors=False), CAM)
         _run(untuned, _inputs(walk, masks))
         assert all(abs(k - 1.15) < 0.05 for _, k, _ in untuned.key_frame_kappas())
+
+
+def test_a_new_camera_requeues_the_silhouette_searches_it_dropped():
+    """set_camera drops the queued searches; their key frames must be searched again with the new camera."""
+    walk, masks = _walk()
+    fitter = GaitFitter(_config(walk, search_budget=1), CAM)
+    inputs = _inputs(walk, masks, footprints=False)
+    n = 0
+    while not any(kf.sil_pending for kf in fitter.timeline.key_frames):
+        fitter.step(inputs[n])
+        n += 1
+    other = CameraModel.default(320, 240, height_m=1.05)
+    fitter.set_camera(other)
+    assert not fitter.scheduler.pending()
+    assert not any(kf.sil_pending or kf.time_pending for kf in fitter.timeline.key_frames)
+    for inp in inputs[n:]:
+        fitter.step(inp)
+    fitter.flush()
+    assert all(kf.source == 'silhouette' for kf in fitter.timeline.key_frames)
