@@ -24,8 +24,9 @@ bench-quick: setup $(BENCH_STAMP)
 distclean-bench:
 	rm -rf $(BENCH_VENV)
 
-# `make bench-fitting`: joint RMSE / IoU / CPU of key-frame tuning, per-frame mode and the untuned prior
-# -> docs/fitting.md, docs/bench/fitting_*.png
+# `make bench-fitting`: joint RMSE / IoU / factors / CPU on independent ground truth (mocap_renders, DeepMimic
+# drawn by gait_sim.capsule_render), the prior at the true phase and at the fitter's own phase (--prior-only)
+# beside tuned offline / live and per-frame -> docs/fitting.md, docs/bench/fitting_*.png
 .PHONY: bench-fitting
 bench-fitting: setup
 	$(RUN) python -m gait_eval.bench_fitting
