@@ -27,6 +27,9 @@ from gait_msgs.msg import GaitCycle, KeyFrame
 
 #: How many recent events each GaitCycle carries.
 HISTORY = 8
+#: An event of one kind (key frame or peak) sooner than this fraction of the median half period of the
+#: published key frames after the last one of its kind is not published: steps vary by far less than that.
+MIN_STEP_FRACTION = 0.6
 
 
 @dataclass
@@ -83,6 +86,7 @@ class KeyframeProcessor:
         self._frames: OrderedDict[int, int] = OrderedDict()
         # Detector frame of the last key frame / peak published (the two event sources are merged).
         self._last_emitted: dict[str, int] = {}
+        self._last_emitted_ns: dict[str, int] = {}
 
     @property
     def pending(self) -> int:
@@ -121,6 +125,7 @@ class KeyframeProcessor:
         self._footprints.clear()
         self._peaks.clear()
         self._last_emitted.clear()
+        self._last_emitted_ns.clear()
 
     def on_camera_info(self, msg) -> None:
         try:
@@ -235,11 +240,19 @@ class KeyframeProcessor:
         # (a feet-spread key frame moves to the widest-feet frame itself, as its extremum is smoothed)
         events = [self.support.refine(e) if e.kind == KEY_FRAME else e for e in events]
         out = []
+        half = self._half_period_s()
         for ev in sorted(events, key=lambda e: e.frame_index):
             last = self._last_emitted.get(ev.kind)
             if last is not None and abs(ev.frame_index - last) < self.event_config.min_separation_frames:
                 continue
+            # Two double supports (or two mid-stances) are a step apart: one much sooner than the steps so
+            # far is a wobble of the signal (e.g. a feet spread with frames missing), not a step.
+            last_ns = self._last_emitted_ns.get(ev.kind)
+            if half is not None and last_ns is not None \
+                    and abs(ev.stamp_ns - last_ns) < MIN_STEP_FRACTION * half * 1e9:
+                continue
             self._last_emitted[ev.kind] = ev.frame_index
+            self._last_emitted_ns[ev.kind] = ev.stamp_ns
             out.append(ev)
         return out
 
