@@ -84,6 +84,12 @@ class FitterConfig:
     width_max: float = ranged(1.6, 0.0)
     #: Search for the knee / arm factors at all (False: keep the init values).
     tune_factors: bool = True
+    #: Also search the arms (shoulder and elbow factors, shoulder offset). Off by default: in a side view the
+    #: arm in front of the torso hardly shows in the silhouette, and the overlap it can buy comes from a body
+    #: shape that does not match the person's, so on independent ground truth (docs/fitting.md: real mocap
+    #: walks and capsule-drawn DeepMimic walks) the tuned arms came out worse than the prior on most walks.
+    #: With it off, the arms follow the normative curves at the fitted phase (their SDs are not published).
+    tune_arms: bool = False
     #: The factor searches maximise a posterior, not the RQI alone: ``mean RQI - e / n * sum(z^2) / 2`` over the
     #: n search frames, z = (value - prior mean) / prior SD of each factor and offset, and e the RQI of one
     #: frame worth one nat of image evidence: one independent error cell, a square of this side (m) at the

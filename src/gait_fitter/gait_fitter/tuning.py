@@ -293,7 +293,8 @@ class Tuner:
         scale = self.iou_per_nat([f for f, _ in frames]) / max(1, len(frames))
         stages = [['width']] if width else []
         stages.append(['knee', 'hip_offset', 'knee_offset'] if c.tune_leg_offsets else ['knee'])
-        stages.append(['shoulder', 'elbow', 'shoulder_offset'] if c.tune_shoulder_offset else ['shoulder', 'elbow'])
+        if c.tune_arms:
+            stages.append(['shoulder', 'elbow', 'shoulder_offset'] if c.tune_shoulder_offset else ['shoulder', 'elbow'])
 
         def likelihood(v: dict[str, float]) -> Generator[None, None, float]:
             poses = [(f, pl.pose_at(tm, f, v['knee'], v['shoulder'], v['elbow'], v['shoulder_offset'],

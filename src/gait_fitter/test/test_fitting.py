@@ -139,7 +139,7 @@ def tuned_run():
     walk, masks = _walk(kappa=1.15, knee_scale=1.2, shoulder_scale=1.5, elbow_scale=0.8)
     # Hold the first frames until the first key frame's searches end, so the last results carry the
     # tuned factors (the live default releases them at once; see FitterConfig.hold_for_first_search).
-    fitter = GaitFitter(_config(walk, hold_for_first_search=True), CAM)
+    fitter = GaitFitter(_config(walk, hold_for_first_search=True, tune_arms=True), CAM)
     res = _run(fitter, _inputs(walk, masks))
     return walk, masks, fitter, res
 
@@ -597,7 +597,7 @@ def test_shoulder_offset_recovered_and_it_frees_the_elbow():
     runs = {}
     for tune in (True, False):
         fitter = GaitFitter(_config(walk, release='end', search_budget=0, hold_for_first_search=False,
-                                    arm_max_evals=40, tune_shoulder_offset=tune), CAM)
+                                    arm_max_evals=40, tune_arms=True, tune_shoulder_offset=tune), CAM)
         res = _run(fitter, _inputs(walk, masks))
         P = np.array([r.pose for r in res if r.fitted])
         G = walk.poses[[r.frame_index for r in res if r.fitted]]
@@ -653,3 +653,13 @@ def test_a_new_camera_requeues_the_silhouette_searches_it_dropped():
         fitter.step(inp)
     fitter.flush()
     assert all(kf.source == 'silhouette' for kf in fitter.timeline.key_frames)
+
+
+def test_arms_stay_at_the_prior_unless_asked_for():
+    """By default the arm search does not run: the arms follow the normative curves whatever the silhouette."""
+    walk, masks = _walk(shoulder_scale=1.5, elbow_scale=0.8)
+    fitter = GaitFitter(_config(walk, release='end', search_budget=0, hold_for_first_search=False), CAM)
+    res = _run(fitter, _inputs(walk, masks))
+    assert fitter.factors[1:] == (1.0, 1.0) and fitter.shoulder_offset == 0.0
+    assert fitter.stats['arm_evals'] == 0 and fitter.stats['knee_evals'] > 0
+    assert all(math.isnan(r.shoulder_scale_sd) for r in res if r.fitted)

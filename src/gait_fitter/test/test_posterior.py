@@ -204,7 +204,7 @@ def test_a_known_hip_or_knee_offset_is_recovered(hip_deg, knee_deg):
 
 def test_factor_sds_are_published_and_bounded_by_the_prior():
     walk, masks = _walk()
-    fitter, res = _fit(walk, masks)
+    fitter, res = _fit(walk, masks, tune_arms=True)
     c = fitter.config
     prior_sd = {'knee_scale_sd': c.knee_scale_sd, 'shoulder_scale_sd': c.shoulder_scale_sd,
                 'elbow_scale_sd': c.elbow_scale_sd, 'shoulder_offset_sd': math.radians(c.shoulder_offset_sd_deg),
