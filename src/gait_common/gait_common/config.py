@@ -7,7 +7,7 @@ from collections.abc import Collection, Mapping
 from typing import Any, TypeVar
 
 from gait_common.errors import ConfigError
-from gait_common.validate import Range, check_keys, check_value
+from gait_common.validate import check_keys
 
 __all__ = ['check_keys', 'config_from_params', 'param_names']
 
@@ -35,11 +35,3 @@ def config_from_params(cls: type[T], params: Mapping[str, Any], *, prefix: str =
     except TypeError as err:
         msg = f'{cls.__name__}: {err}'
         raise ConfigError(msg) from None
-
-
-def check_int(name: str, value: Any, lo: int, hi: int | None = None) -> None:
-    """Raise ConfigError naming ``name`` unless ``value`` is an int (not a bool) in ``[lo, hi]``.
-
-    For code not yet declaring its limits with :func:`gait_common.validate.ranged`.
-    """
-    check_value(name, value, int, rng=Range(lo, hi))

@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pytest
 
-from gait_common.config import check_int, config_from_params, param_names
+from gait_common.config import config_from_params, param_names
 from gait_common.errors import ConfigError
 from gait_common.params import CAMERA_PITCH, INPUT_QOS, MAX_BACKLOG, SYNC_WINDOW, ParamSpec
 from gait_common.validate import (
@@ -165,7 +165,7 @@ def test_check_value_for_a_single_parameter():
     with pytest.raises(ConfigError, match=r'^sync_window_s must be a finite number in \[0, inf\), got -0.5$'):
         check_value('sync_window_s', -0.5, float, rng=Range(0, None))
     with pytest.raises(ConfigError, match=r'^history must be an int in \[1, 10\], got 0$'):
-        check_int('history', 0, 1, 10)
+        check_value('history', 0, int, rng=Range(1, 10))
 
 
 # -- unknown keys --------------------------------------------------------------------------------------
