@@ -637,12 +637,15 @@ def test_prior_only_holds_every_factor_and_kappa_at_the_prior(footprints):
 
 
 def test_a_new_camera_requeues_the_silhouette_searches_it_dropped():
-    """set_camera drops the queued searches; their key frames must be searched again with the new camera."""
+    """set_camera drops the queued searches; their key frames must be searched again with the new camera.
+
+    The key frames arrive together (``kf_from``), so with one render a step most of their searches are still
+    queued, not started, when the camera changes."""
     walk, masks = _walk()
     fitter = GaitFitter(_config(walk, search_budget=1), CAM)
-    inputs = _inputs(walk, masks, footprints=False)
+    inputs = _inputs(walk, masks, footprints=False, kf_from=30)
     n = 0
-    while not any(kf.sil_pending for kf in fitter.timeline.key_frames):
+    while sum(kf.sil_pending for kf in fitter.timeline.key_frames) < 2:
         fitter.step(inputs[n])
         n += 1
     other = CameraModel.default(320, 240, height_m=1.05)
