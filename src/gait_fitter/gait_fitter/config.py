@@ -136,10 +136,10 @@ class FitterConfig:
     leg_scale_sd: float = ranged(0.03, 0.0, lo_open=True)
     leg_scale_span: float = ranged(0.1, 0.0, 0.5, lo_open=True)
     #: With ``tune_shape``, also the forward lean of the upper body (within +-30 deg), prior 0 +- trunk_lean_sd_deg
-    #: (the CGM2.3 thorax tilt corridor's SD). Off by default: at the key frames a lean also moves the shoulders,
-    #: so it trades off against the shoulder offset (it fits walkers with a flexed trunk, and bends the arms of
-    #: others; see docs/fitting.md).
-    tune_trunk_lean: bool = False
+    #: (the CGM2.3 thorax tilt corridor's SD). A walker with a flexed trunk otherwise has the lean absorbed by the
+    #: hip and knee offsets (docs/fitting.md). At the key frames a lean also moves the shoulders, so with
+    #: ``tune_arms`` it trades off against the shoulder offset.
+    tune_trunk_lean: bool = True
     trunk_lean_sd_deg: float = ranged(5.7, 0.0, lo_open=True)
     #: RQI evaluations of that build search (a bounded Nelder-Mead over 4 or 5 values).
     shape_max_evals: int = ranged(40, 5)

@@ -25,9 +25,10 @@ shoulder and elbow factors with the shoulder offset (``tune_shoulder_offset``) b
 value gives its posterior SD (``Person.factor_sd``, published per frame); the prior SD where the images say
 nothing. In the whole-sequence search (``release='end'``) the measured height is first scaled by RQI within
 +-``height_span`` (``tune_height``: masks lose hair and soles, or gain shadows), then the build is measured
-before the angles (``tune_shape``): torso, arm and leg girths, leg length and trunk lean (``tune_trunk_lean``) on
-the key frames' silhouettes (legs apart) with the factors at their prior, on the same posterior; it replaces
-the single girth there. Online the factors are refined at every new key frame within +-``refine_span`` of the
+before the angles (``tune_shape``): torso, arm and leg girths and leg length on the key frames' silhouettes (legs
+apart) with the factors at their prior, on the same posterior; it replaces the single girth there. Then the
+angle factors, the build again (with the trunk lean, ``tune_trunk_lean``) and the factors again, the trunk lean
+now searched with the legs' factors over the whole cycle. Online the factors are refined at every new key frame within +-``refine_span`` of the
 current values, on the bounded window of recent masks (each factor's bracket then narrows to 3x its last
 change, down to ``refine_span_min``); already-released frames are not revisited. Every candidate is scored
 after the per-frame slide (:meth:`gait_fitter.scoring.Scorer.score`). ``prior_only`` (or ``tune_factors``
@@ -48,6 +49,9 @@ from gait_fitter.person import Person
 from gait_fitter.placement import Placement
 from gait_fitter.scheduler import FACTORS, KEY_INSTANTS, PLACEMENT, Job, Scheduler
 from gait_fitter.timeline import KeyFrame, Timeline, Timing
+
+#: Bound of the trunk lean's search (rad, either way).
+TRUNK_LEAN_MAX = math.radians(30.0)
 
 
 class Tuner:
@@ -226,13 +230,17 @@ class Tuner:
             # what the arms' or the legs' factors explain), and the factors again for that build.
             for last in ((False, True) if shape else (True,)):
                 if shape:
-                    self._shape_search()
+                    self._shape_search(lean=last)
                 if whole:
                     frames = [(f, self.timeline.timing(f.stamp, pl.heading())) for f, _ in frames]
                 x, sd = yield from self._posterior_search(frames, spans, confidence=last and full and c.factor_confidence,
-                                                          width=c.tune_width and not shape)
+                                                          width=c.tune_width and not shape,
+                                                          lean=shape and c.tune_trunk_lean)
                 p.width, p.knee, p.shoulder, p.elbow = x['width'], x['knee'], x['shoulder'], x['elbow']
                 p.shoulder_offset, p.hip_offset, p.knee_offset = x['shoulder_offset'], x['hip_offset'], x['knee_offset']
+                if x['trunk_lean'] != p.trunk_lean:  # a new build: the key frames' feet and height follow
+                    p.trunk_lean = x['trunk_lean']
+                    pl.update_key_frames(pl.heading())
             self._spans = {k: c.refine_span if first else
                            min(c.refine_span, max(c.refine_span_min, 3.0 * abs(x[k] - old[k]))) for k in x}
             if sd is not None:
@@ -250,7 +258,8 @@ class Tuner:
     def _values(self) -> dict[str, float]:
         p = self.person
         return {'width': p.width, 'knee': p.knee, 'hip_offset': p.hip_offset, 'knee_offset': p.knee_offset,
-                'shoulder': p.shoulder, 'elbow': p.elbow, 'shoulder_offset': p.shoulder_offset}
+                'shoulder': p.shoulder, 'elbow': p.elbow, 'shoulder_offset': p.shoulder_offset,
+                'trunk_lean': p.trunk_lean}
 
     def prior(self) -> dict[str, tuple[float, float, float, float]]:
         """Prior of each factor / offset: (mean, SD, low bound, high bound), offsets in rad."""
@@ -266,6 +275,7 @@ class Tuner:
             'elbow': (c.elbow_init, c.elbow_scale_sd, c.elbow_min, c.elbow_max),
             'shoulder_offset': (0.0, d(c.shoulder_offset_sd_deg), d(c.shoulder_offset_min_deg),
                                 d(c.shoulder_offset_max_deg)),
+            'trunk_lean': (0.0, d(c.trunk_lean_sd_deg), -TRUNK_LEAN_MAX, TRUNK_LEAN_MAX),
         }
 
     def iou_per_nat(self, frames: list[Frame]) -> float:
@@ -283,23 +293,42 @@ class Tuner:
         return float(np.mean(vals)) if vals else 0.0
 
     def _posterior_search(self, frames: list[tuple[Frame, Timing]], spans: dict[str, float] | None, *,
-                          confidence: bool, width: bool
+                          confidence: bool, width: bool, lean: bool = False
                           ) -> Generator[None, None, tuple[dict[str, float], dict[str, float] | None]]:
         """The factors by :func:`~gait_fitter.optimize.posterior_search` over the search frames, in stages: the
-        girth (``width``), the knee factor with the hip / knee offsets (``tune_leg_offsets``), the shoulder and
-        elbow factors with the shoulder offset (``tune_shoulder_offset``). Returns the values and, with
-        ``confidence`` (and a prior), their posterior SDs."""
-        c, pl, sc = self.config, self.placement, self.scorer
+        girth (``width``), the knee factor with the hip / knee offsets (``tune_leg_offsets``) and the trunk lean
+        (``lean``), the shoulder and elbow factors with the shoulder offset (``tune_shoulder_offset``). Returns
+        the values and, with ``confidence`` (and a prior), their posterior SDs.
+
+        The lean is searched with the legs over the whole cycle, not only at the key frames: there a forward lean
+        and thighs carried forward look alike, and the build search alone trades one for the other."""
+        c, pl, sc, p = self.config, self.placement, self.scorer, self.person
         scale = self.iou_per_nat([f for f, _ in frames]) / max(1, len(frames))
         stages = [['width']] if width else []
         stages.append(['knee', 'hip_offset', 'knee_offset'] if c.tune_leg_offsets else ['knee'])
+        if lean:
+            stages[-1].append('trunk_lean')
         if c.tune_arms:
             stages.append(['shoulder', 'elbow', 'shoulder_offset'] if c.tune_shoulder_offset else ['shoulder', 'elbow'])
 
+        def poses(v: dict[str, float]) -> list[tuple[Frame, np.ndarray]]:
+            return [(f, pl.pose_at(tm, f, v['knee'], v['shoulder'], v['elbow'], v['shoulder_offset'],
+                                   (v['hip_offset'], v['knee_offset']))[0]) for f, tm in frames]
+
         def likelihood(v: dict[str, float]) -> Generator[None, None, float]:
-            poses = [(f, pl.pose_at(tm, f, v['knee'], v['shoulder'], v['elbow'], v['shoulder_offset'],
-                                    (v['hip_offset'], v['knee_offset']))[0]) for f, tm in frames]
-            return (yield from sc.mean_score(poses, v['width']))
+            if v['trunk_lean'] == p.trunk_lean:
+                return (yield from sc.mean_score(poses(v), v['width']))
+            # A trial build: scored at once (no yield), so that it does not leak into frames fitted meanwhile.
+            keep = p.trunk_lean
+            p.trunk_lean = v['trunk_lean']
+            try:
+                ps = poses(v)
+                q = sum(sc.score(f, pose, v['width']) for f, pose in ps) / max(1, len(ps))
+            finally:
+                p.trunk_lean = keep
+            for _ in ps:
+                yield
+            return q
 
         def count(names: list[str]) -> None:
             self.stats['width_evals' if names == ['width'] else 'knee_evals' if 'knee' in names else 'arm_evals'] += 1
@@ -329,10 +358,10 @@ class Tuner:
         p.height_scale, p.height_m = best, base * best
         pl.update_key_frames(pl.heading())
 
-    def _shape_search(self) -> None:
-        """The build before the angles (whole-sequence search): torso / arm / leg girths, leg length and trunk
-        lean (``tune_trunk_lean``) maximising the posterior over the key frames' silhouettes (legs apart), with
-        the motion model's factors at their prior.
+    def _shape_search(self, *, lean: bool = True) -> None:
+        """The build before the angles (whole-sequence search): torso / arm / leg girths, leg length and, with
+        ``lean`` and ``tune_trunk_lean``, the trunk lean, maximising the posterior over the key frames'
+        silhouettes (legs apart), with the motion model's factors as they are (the prior on the first pass).
 
         Synchronous (no yield): the trial bodies must not leak into frames fitted meanwhile.
         """
@@ -344,14 +373,15 @@ class Tuner:
         lam = self.iou_per_nat(frs) / len(frs)
         mu = np.array([1.0, 1.0, 1.0, 1.0, 0.0])
         sd = np.array([c.girth_sd, c.girth_sd, c.girth_sd, c.leg_scale_sd, math.radians(c.trunk_lean_sd_deg)])
-        lo = np.array([c.width_min, c.width_min, c.width_min, 1.0 - c.leg_scale_span, -math.radians(30.0)])
-        hi = np.array([c.width_max, c.width_max, c.width_max, 1.0 + c.leg_scale_span, math.radians(30.0)])
-        n = 5 if c.tune_trunk_lean else 4
+        lo = np.array([c.width_min, c.width_min, c.width_min, 1.0 - c.leg_scale_span, -TRUNK_LEAN_MAX])
+        hi = np.array([c.width_max, c.width_max, c.width_max, 1.0 + c.leg_scale_span, TRUNK_LEAN_MAX])
+        n = 5 if c.tune_trunk_lean and lean else 4
 
         def put(v: np.ndarray) -> None:
             p.girth = (float(v[0]), float(v[1]), float(v[2]))
             p.leg_scale = float(v[3])
-            p.trunk_lean = float(v[4]) if n == 5 else 0.0
+            if n == 5:
+                p.trunk_lean = float(v[4])
 
         def f(v: np.ndarray) -> float:
             self.stats['width_evals'] += 1

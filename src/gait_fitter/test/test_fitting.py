@@ -592,12 +592,15 @@ def test_a_turn_is_detected_a_step_after_it_online():
 
 def test_shoulder_offset_recovered_and_it_frees_the_elbow():
     """Arms carried 12 deg further forward than the normative curve: with the offset in the arm search the fit
-    finds it and the elbow factor stays near the truth; without it, the shoulders miss by about the offset."""
+    finds it and the elbow factor stays near the truth; without it, the shoulders miss by about the offset.
+    (The trunk lean is held upright: a lean also moves the shoulders forward, the trade-off ``tune_trunk_lean``
+    documents.)"""
     walk, masks = _walk(n_frames=60, shoulder_offset_deg=12.0, elbow_scale=0.8)
     runs = {}
     for tune in (True, False):
         fitter = GaitFitter(_config(walk, release='end', search_budget=0, hold_for_first_search=False,
-                                    arm_max_evals=40, tune_arms=True, tune_shoulder_offset=tune), CAM)
+                                    arm_max_evals=40, tune_arms=True, tune_shoulder_offset=tune,
+                                    tune_trunk_lean=False), CAM)
         res = _run(fitter, _inputs(walk, masks))
         P = np.array([r.pose for r in res if r.fitted])
         G = walk.poses[[r.frame_index for r in res if r.fitted]]

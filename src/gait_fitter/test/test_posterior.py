@@ -202,6 +202,20 @@ def test_a_known_hip_or_knee_offset_is_recovered(hip_deg, knee_deg):
     assert _leg_rmse(walk, res) < _leg_rmse(walk, res0) - 0.4, (_leg_rmse(walk, res), _leg_rmse(walk, res0))
 
 
+def test_a_flexed_trunk_is_fitted_as_a_lean_not_as_bent_legs():
+    """A walker whose upper body leans 12 deg forward (normative legs): the whole-sequence search finds the lean,
+    and the legs fit better than with the trunk held upright, where the hip and knee offsets absorb the lean
+    (thighs about 7 deg back). Measured: lean 11.9 deg, leg RMSE 4.2 against 6.5 deg; a knee offset of about
+    5 deg remains."""
+    walk, masks = _walk(body=BodyShape.from_height(1.75, trunk_lean_rad=math.radians(12.0)))
+    fitter, res = _fit(walk, masks)
+    upright, res0 = _fit(walk, masks, tune_trunk_lean=False)
+    assert math.degrees(fitter.person.trunk_lean) == pytest.approx(12.0, abs=3.0)
+    assert upright.person.trunk_lean == 0.0
+    assert abs(fitter.person.hip_offset) < abs(upright.person.hip_offset) - math.radians(3.0)
+    assert _leg_rmse(walk, res) < _leg_rmse(walk, res0) - 1.5, (_leg_rmse(walk, res), _leg_rmse(walk, res0))
+
+
 def test_factor_sds_are_published_and_bounded_by_the_prior():
     walk, masks = _walk()
     fitter, res = _fit(walk, masks, tune_arms=True)
