@@ -16,7 +16,7 @@ RELEASES = ('immediate', 'next_key_frame', 'end')
 #: (at most 300), the factors searched once over all of it, no per-step search budget, key instants refined.
 OFFLINE_OVERRIDES = {'release': 'end', 'search_budget': 0, 'hold_max_frames': 300, 'window_frames': 300,
                      'key_frame_time_range_s': 0.06, 'turn_confirm_steps': 2, 'arm_max_evals': 40,
-                     'search_max_frames': 8}
+                     'search_max_frames': 8, 'tune_arms': True}
 
 
 @dataclass(frozen=True)
@@ -61,9 +61,11 @@ class FitterConfig:
     elbow_max: float = ranged(2.0, 0.0)
     #: Also tune an offset of the shoulder curve, ``angle = shoulder_scale * curve + offset`` (not in the
     #: paper: people carry their arms further forward or back than the normative curve, which a factor about
-    #: zero cannot follow; the silhouette then pulls the elbow factor off to put the forearm in place), within
-    #: [shoulder_offset_min_deg, shoulder_offset_max_deg]. It joins the shoulder and elbow factors' search.
-    tune_shoulder_offset: bool = True
+    #: zero cannot follow), within [shoulder_offset_min_deg, shoulder_offset_max_deg], in the arm search. Off by
+    #: default: in a side view the upper arm lies over the torso, so the silhouette sees only where the hand is,
+    #: and a shoulder carried back with a bent elbow puts it in the same place as the truth (docs/fitting.md: on
+    #: the real mocap walks the offset made the arms worse).
+    tune_shoulder_offset: bool = False
     shoulder_offset_min_deg: float = ranged(-20.0, -90.0, 0.0)
     shoulder_offset_max_deg: float = ranged(20.0, 0.0, 90.0)
     #: Initial factors (used until the first search).
@@ -84,12 +86,18 @@ class FitterConfig:
     width_max: float = ranged(1.6, 0.0)
     #: Search for the knee / arm factors at all (False: keep the init values).
     tune_factors: bool = True
-    #: Also search the arms (shoulder and elbow factors, shoulder offset). Off by default: in a side view the
-    #: arm in front of the torso hardly shows in the silhouette, and the overlap it can buy comes from a body
-    #: shape that does not match the person's, so on independent ground truth (docs/fitting.md: real mocap
-    #: walks and capsule-drawn DeepMimic walks) the tuned arms came out worse than the prior on most walks.
-    #: With it off, the arms follow the normative curves at the fitted phase (their SDs are not published).
+    #: Also search the arms: the shoulder factor (the arm swing's amplitude, which the silhouette shows where the
+    #: swinging arm leaves the torso's outline), with ``tune_elbow`` the elbow factor and with
+    #: ``tune_shoulder_offset`` the shoulder offset. In the whole-sequence search the arms are searched last,
+    #: once the build and the legs are final, so that the arms cannot bend the legs' fit. On by default
+    #: offline (:data:`OFFLINE_OVERRIDES`), off live: refined on the recent frames alone the swing came out
+    #: worse than the prior on independent ground truth (docs/fitting.md), and the arms then follow the
+    #: normative curves at the fitted phase (their SDs are not published).
     tune_arms: bool = False
+    #: Also search the elbow factor in the arm search. Off by default: the forearm's flexion trades against the
+    #: shoulder angle for the same hand position, and on independent ground truth (docs/fitting.md) the tuned
+    #: elbows came out worse than the prior.
+    tune_elbow: bool = False
     #: The factor searches maximise a posterior, not the RQI alone: ``mean RQI - e / n * sum(z^2) / 2`` over the
     #: n search frames, z = (value - prior mean) / prior SD of each factor and offset, and e the RQI of one
     #: frame worth one nat of image evidence: one independent error cell, a square of this side (m) at the
@@ -160,7 +168,8 @@ class FitterConfig:
     search_max_frames: int = ranged(6, 1)
     #: Termination of the 1-D searches (factor units).
     search_tol: float = ranged(0.02, 0.0, lo_open=True)
-    #: Evaluation budget of the arm search (a bounded Nelder-Mead; 2-D: shoulder and elbow factors; 3-D with the shoulder offset).
+    #: Evaluation budget of the arm search (golden section for the shoulder factor alone; a bounded Nelder-Mead with
+    #: the elbow factor and / or the shoulder offset).
     #: 30 live (each online refinement re-runs it); the offline overrides give the one whole-sequence search 40.
     arm_max_evals: int = ranged(30, 3)
     #: Half width of the bracket around the current factors for later (online) refinements; 0 = full range.

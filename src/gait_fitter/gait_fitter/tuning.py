@@ -20,9 +20,9 @@ the walker, over the silhouette's area at search resolution), so over n search f
 changes (an arm over the torso, the knee near double support) then stays near its prior. Stages, each on the
 same objective: the girth (``tune_width``) by golden section; the knee factor by golden section, or with the hip
 and knee offsets (``tune_leg_offsets``; the closed chain's kappa follows them) by a bounded Nelder-Mead; the
-shoulder and elbow factors with the shoulder offset (``tune_shoulder_offset``) by a bounded Nelder-Mead
-(``arm_max_evals``). ``factor_confidence``: at each stage's optimum the curvature of the objective along each
-value gives its posterior SD (``Person.factor_sd``, published per frame); the prior SD where the images say
+shoulder factor (``tune_arms``) by golden section, or with the elbow factor (``tune_elbow``) and the shoulder
+offset (``tune_shoulder_offset``) by a bounded Nelder-Mead (``arm_max_evals``). ``factor_confidence``: at each
+stage's optimum the curvature of the objective along each value gives its posterior SD (``Person.factor_sd``, published per frame); the prior SD where the images say
 nothing. In the whole-sequence search (``release='end'``) the measured height is first scaled by RQI within
 +-``height_span`` (``tune_height``: masks lose hair and soles, or gain shadows), then the build is measured
 before the angles (``tune_shape``): torso, arm and leg girths and leg length on the key frames' silhouettes (legs
@@ -235,7 +235,7 @@ class Tuner:
                     frames = [(f, self.timeline.timing(f.stamp, pl.heading())) for f, _ in frames]
                 x, sd = yield from self._posterior_search(frames, spans, confidence=last and full and c.factor_confidence,
                                                           width=c.tune_width and not shape,
-                                                          lean=shape and c.tune_trunk_lean)
+                                                          lean=shape and c.tune_trunk_lean, arms=last)
                 p.width, p.knee, p.shoulder, p.elbow = x['width'], x['knee'], x['shoulder'], x['elbow']
                 p.shoulder_offset, p.hip_offset, p.knee_offset = x['shoulder_offset'], x['hip_offset'], x['knee_offset']
                 if x['trunk_lean'] != p.trunk_lean:  # a new build: the key frames' feet and height follow
@@ -293,12 +293,13 @@ class Tuner:
         return float(np.mean(vals)) if vals else 0.0
 
     def _posterior_search(self, frames: list[tuple[Frame, Timing]], spans: dict[str, float] | None, *,
-                          confidence: bool, width: bool, lean: bool = False
+                          confidence: bool, width: bool, lean: bool = False, arms: bool = True
                           ) -> Generator[None, None, tuple[dict[str, float], dict[str, float] | None]]:
         """The factors by :func:`~gait_fitter.optimize.posterior_search` over the search frames, in stages: the
         girth (``width``), the knee factor with the hip / knee offsets (``tune_leg_offsets``) and the trunk lean
-        (``lean``), the shoulder and elbow factors with the shoulder offset (``tune_shoulder_offset``). Returns
-        the values and, with ``confidence`` (and a prior), their posterior SDs.
+        (``lean``), and (with ``arms`` and ``tune_arms``) the shoulder factor with the elbow factor
+        (``tune_elbow``) and the shoulder offset (``tune_shoulder_offset``). Returns the values and, with
+        ``confidence`` (and a prior), their posterior SDs.
 
         The lean is searched with the legs over the whole cycle, not only at the key frames: there a forward lean
         and thighs carried forward look alike, and the build search alone trades one for the other."""
@@ -308,8 +309,8 @@ class Tuner:
         stages.append(['knee', 'hip_offset', 'knee_offset'] if c.tune_leg_offsets else ['knee'])
         if lean:
             stages[-1].append('trunk_lean')
-        if c.tune_arms:
-            stages.append(['shoulder', 'elbow', 'shoulder_offset'] if c.tune_shoulder_offset else ['shoulder', 'elbow'])
+        if c.tune_arms and arms:
+            stages.append(['shoulder'] + ['elbow'] * c.tune_elbow + ['shoulder_offset'] * c.tune_shoulder_offset)
 
         def poses(v: dict[str, float]) -> list[tuple[Frame, np.ndarray]]:
             return [(f, pl.pose_at(tm, f, v['knee'], v['shoulder'], v['elbow'], v['shoulder_offset'],

@@ -9,6 +9,7 @@ import pytest
 
 from gait_common.camera import CameraModel
 from gait_common.errors import ConfigError
+from gait_fitter.config import OFFLINE_OVERRIDES
 from gait_fitter.fitdata import admit
 from gait_fitter.fitting import (
     TIMING_AFTER,
@@ -139,7 +140,8 @@ def tuned_run():
     walk, masks = _walk(kappa=1.15, knee_scale=1.2, shoulder_scale=1.5, elbow_scale=0.8)
     # Hold the first frames until the first key frame's searches end, so the last results carry the
     # tuned factors (the live default releases them at once; see FitterConfig.hold_for_first_search).
-    fitter = GaitFitter(_config(walk, hold_for_first_search=True, tune_arms=True), CAM)
+    fitter = GaitFitter(_config(walk, hold_for_first_search=True, tune_arms=True, tune_elbow=True,
+                                tune_shoulder_offset=True), CAM)
     res = _run(fitter, _inputs(walk, masks))
     return walk, masks, fitter, res
 
@@ -599,7 +601,7 @@ def test_shoulder_offset_recovered_and_it_frees_the_elbow():
     runs = {}
     for tune in (True, False):
         fitter = GaitFitter(_config(walk, release='end', search_budget=0, hold_for_first_search=False,
-                                    arm_max_evals=40, tune_arms=True, tune_shoulder_offset=tune,
+                                    arm_max_evals=40, tune_arms=True, tune_elbow=True, tune_shoulder_offset=tune,
                                     tune_trunk_lean=False), CAM)
         res = _run(fitter, _inputs(walk, masks))
         P = np.array([r.pose for r in res if r.fitted])
@@ -661,11 +663,25 @@ def test_a_new_camera_requeues_the_silhouette_searches_it_dropped():
     assert all(kf.source == 'silhouette' for kf in fitter.timeline.key_frames)
 
 
-def test_arms_stay_at_the_prior_unless_asked_for():
-    """By default the arm search does not run: the arms follow the normative curves whatever the silhouette."""
+def test_the_arm_search_tunes_only_the_swing_unless_asked():
+    """The arm search (``tune_arms``, on in the offline defaults) tunes the shoulder factor (the swing's
+    amplitude, seen where the arm leaves the torso's outline) and holds the elbow factor and the shoulder offset
+    at the prior; with ``tune_arms`` off (the live default) the arms follow the normative curves whatever the
+    silhouette."""
+    assert OFFLINE_OVERRIDES['tune_arms'] and not FitterConfig().tune_arms
     walk, masks = _walk(shoulder_scale=1.5, elbow_scale=0.8)
-    fitter = GaitFitter(_config(walk, release='end', search_budget=0, hold_for_first_search=False), CAM)
+    fitter = GaitFitter(_config(walk, release='end', search_budget=0, hold_for_first_search=False, tune_arms=True),
+                        CAM)
     res = _run(fitter, _inputs(walk, masks))
-    assert fitter.factors[1:] == (1.0, 1.0) and fitter.shoulder_offset == 0.0
-    assert fitter.stats['arm_evals'] == 0 and fitter.stats['knee_evals'] > 0
+    knee, shoulder, elbow = fitter.factors
+    assert shoulder == pytest.approx(1.5, abs=0.25)
+    assert elbow == 1.0 and fitter.shoulder_offset == 0.0
+    last = [r for r in res if r.fitted][-1]
+    assert 0 < last.shoulder_scale_sd < fitter.config.shoulder_scale_sd
+    assert math.isnan(last.elbow_scale_sd) and math.isnan(last.shoulder_offset_sd)
+    off = GaitFitter(_config(walk, release='end', search_budget=0, hold_for_first_search=False, tune_arms=False),
+                     CAM)
+    res = _run(off, _inputs(walk, masks))
+    assert off.factors[1:] == (1.0, 1.0) and off.shoulder_offset == 0.0
+    assert off.stats['arm_evals'] == 0 and off.stats['knee_evals'] > 0
     assert all(math.isnan(r.shoulder_scale_sd) for r in res if r.fitted)

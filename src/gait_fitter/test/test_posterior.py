@@ -218,7 +218,7 @@ def test_a_flexed_trunk_is_fitted_as_a_lean_not_as_bent_legs():
 
 def test_factor_sds_are_published_and_bounded_by_the_prior():
     walk, masks = _walk()
-    fitter, res = _fit(walk, masks, tune_arms=True)
+    fitter, res = _fit(walk, masks, tune_arms=True, tune_elbow=True, tune_shoulder_offset=True)
     c = fitter.config
     prior_sd = {'knee_scale_sd': c.knee_scale_sd, 'shoulder_scale_sd': c.shoulder_scale_sd,
                 'elbow_scale_sd': c.elbow_scale_sd, 'shoulder_offset_sd': math.radians(c.shoulder_offset_sd_deg),
