@@ -16,7 +16,7 @@ RELEASES = ('immediate', 'next_key_frame', 'end')
 #: (at most 300), the factors searched once over all of it, no per-step search budget, key instants refined.
 OFFLINE_OVERRIDES = {'release': 'end', 'search_budget': 0, 'hold_max_frames': 300, 'window_frames': 300,
                      'key_frame_time_range_s': 0.06, 'turn_confirm_steps': 2, 'arm_max_evals': 40,
-                     'search_max_frames': 8, 'tune_arms': True}
+                     'search_max_frames': 8}
 
 
 @dataclass(frozen=True)
@@ -89,10 +89,11 @@ class FitterConfig:
     #: Also search the arms: the shoulder factor (the arm swing's amplitude, which the silhouette shows where the
     #: swinging arm leaves the torso's outline), with ``tune_elbow`` the elbow factor and with
     #: ``tune_shoulder_offset`` the shoulder offset. In the whole-sequence search the arms are searched last,
-    #: once the build and the legs are final, so that the arms cannot bend the legs' fit. On by default
-    #: offline (:data:`OFFLINE_OVERRIDES`), off live: refined on the recent frames alone the swing came out
-    #: worse than the prior on independent ground truth (docs/fitting.md), and the arms then follow the
-    #: normative curves at the fitted phase (their SDs are not published).
+    #: once the build and the legs are final, so that the arms cannot bend the legs' fit. Off by default: the
+    #: swing alone came out better than the prior on two of the three real mocap walks with arm truth and worse
+    #: on two of the three capsule-drawn DeepMimic walks (a long coat read as a wider swing; docs/fitting.md),
+    #: and refined live on the recent frames alone it was worse. With it off the arms follow the normative
+    #: curves at the fitted phase (their SDs are not published).
     tune_arms: bool = False
     #: Also search the elbow factor in the arm search. Off by default: the forearm's flexion trades against the
     #: shoulder angle for the same hand position, and on independent ground truth (docs/fitting.md) the tuned

@@ -664,11 +664,10 @@ def test_a_new_camera_requeues_the_silhouette_searches_it_dropped():
 
 
 def test_the_arm_search_tunes_only_the_swing_unless_asked():
-    """The arm search (``tune_arms``, on in the offline defaults) tunes the shoulder factor (the swing's
-    amplitude, seen where the arm leaves the torso's outline) and holds the elbow factor and the shoulder offset
-    at the prior; with ``tune_arms`` off (the live default) the arms follow the normative curves whatever the
-    silhouette."""
-    assert OFFLINE_OVERRIDES['tune_arms'] and not FitterConfig().tune_arms
+    """The arm search (``tune_arms``) tunes the shoulder factor (the swing's amplitude, seen where the arm leaves
+    the torso's outline) and holds the elbow factor and the shoulder offset at the prior; with ``tune_arms`` off
+    (the default, live and offline) the arms follow the normative curves whatever the silhouette."""
+    assert not FitterConfig().tune_arms and 'tune_arms' not in OFFLINE_OVERRIDES
     walk, masks = _walk(shoulder_scale=1.5, elbow_scale=0.8)
     fitter = GaitFitter(_config(walk, release='end', search_budget=0, hold_for_first_search=False, tune_arms=True),
                         CAM)
