@@ -90,6 +90,8 @@ class FitResult:
     #: Hip and knee curve offsets in use (rad).
     hip_offset: float = math.nan
     knee_offset: float = math.nan
+    #: Forward lean of the upper body about the hip line (rad; the build, ``Person.trunk_lean``).
+    trunk_lean: float = math.nan
     #: Posterior SD of each factor / offset (factor units; offsets in rad) from the factor search's curvature:
     #: near the prior SD the silhouette did not determine it; NaN before a search (or with prior_only).
     knee_scale_sd: float = math.nan
@@ -98,6 +100,7 @@ class FitResult:
     shoulder_offset_sd: float = math.nan
     hip_offset_sd: float = math.nan
     knee_offset_sd: float = math.nan
+    trunk_lean_sd: float = math.nan
     #: Posterior SD of kappa (footprint steps and the prior); NaN where a silhouette estimate enters.
     kappa_sd: float = math.nan
 

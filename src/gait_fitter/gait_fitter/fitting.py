@@ -70,7 +70,8 @@ from gait_fitter.tuning import Tuner
 #: Counters of ``GaitFitter.stats``: RQI evaluations of each search, searches run, renders.
 #: FitResult field of each factor's posterior SD -> its name in ``Person.factor_sd``.
 _SD_FIELDS = {'knee_scale_sd': 'knee', 'shoulder_scale_sd': 'shoulder', 'elbow_scale_sd': 'elbow',
-              'shoulder_offset_sd': 'shoulder_offset', 'hip_offset_sd': 'hip_offset', 'knee_offset_sd': 'knee_offset'}
+              'shoulder_offset_sd': 'shoulder_offset', 'hip_offset_sd': 'hip_offset', 'knee_offset_sd': 'knee_offset',
+              'trunk_lean_sd': 'trunk_lean'}
 STAT_KEYS = ('knee_evals', 'arm_evals', 'kappa_evals', 'searches', 'per_frame_evals', 'time_evals', 'width_evals',
              'height_evals', 'position_evals', 'assignment_evals', 'renders')
 
@@ -305,10 +306,10 @@ class GaitFitter:
 
         pose, tm, kappa, detail = self.correction.apply(fr, tm, pose, kappa, tl.half_period * 1e9 * 2.0, retime)
         model = self.scorer.render(pose)
-        sd = {k: p.factor_sd.get(n, math.nan) for k, n in _SD_FIELDS.items()}
+        sd = {k: p.factor_sd.get(n, math.nan) for k, n in _SD_FIELDS.items()} | {'kappa_sd': pl.kappa_sd_at(tm, p.knee)}
         return FitResult(fr.index, fr.stamp, True, 'none', detail, tm.timing, pose, model, self.scorer.full_rqi(fr, model),
                          tm.phase_abs % 1.0, kappa, p.knee, p.shoulder, p.elbow, tm.prev, tm.next, p.height_m,
-                         p.shoulder_offset, p.hip_offset, p.knee_offset, **sd, kappa_sd=pl.kappa_sd_at(tm, p.knee))
+                         p.shoulder_offset, p.hip_offset, p.knee_offset, p.trunk_lean, **sd)
 
 
 __all__ = ['CORRECTIONS', 'MODES', 'OFFLINE_OVERRIDES', 'RELEASES', 'STAT_KEYS', 'TIMING_AFTER', 'TIMING_BEFORE',

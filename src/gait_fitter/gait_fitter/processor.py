@@ -216,7 +216,7 @@ class FitterProcessor:
         out = FitterOutputs()
         for r in results:
             header = self._headers.pop(r.frame_index, None)
-            out.statuses.append(self._status_msg(r, header))
+            out.statuses.append(self.status_msg(r, header))
             self.counters.frames += 1
             self.counters.by_reason[r.reason] = self.counters.by_reason.get(r.reason, 0) + 1
             if not r.fitted:
@@ -253,7 +253,8 @@ class FitterProcessor:
         return self._markers[1]
 
     @staticmethod
-    def _status_msg(r: FitResult, header) -> FrameStatus:
+    def status_msg(r: FitResult, header=None) -> FrameStatus:
+        """The FrameStatus of one result (stamped with ``header``, else with the result's stamp)."""
         m = FrameStatus()
         if header is not None:
             m.header = header
@@ -265,8 +266,9 @@ class FitterProcessor:
         m.detail = r.detail
         m.timing = r.timing
         for name in ('rqi', 'phase', 'kappa', 'knee_scale', 'shoulder_scale', 'elbow_scale', 'person_height_m',
-                     'shoulder_offset', 'hip_offset', 'knee_offset', 'knee_scale_sd', 'shoulder_scale_sd',
-                     'elbow_scale_sd', 'shoulder_offset_sd', 'hip_offset_sd', 'knee_offset_sd', 'kappa_sd'):
+                     'shoulder_offset', 'hip_offset', 'knee_offset', 'trunk_lean', 'knee_scale_sd',
+                     'shoulder_scale_sd', 'elbow_scale_sd', 'shoulder_offset_sd', 'hip_offset_sd', 'knee_offset_sd',
+                     'trunk_lean_sd', 'kappa_sd'):
             v = getattr(r, name)
             setattr(m, name, float(v) if v is not None else math.nan)
         m.prev_key_frame_index = int(r.prev_key_frame_index)

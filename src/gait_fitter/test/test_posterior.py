@@ -19,7 +19,7 @@ from gait_sim.synthesis import synthesize_walk
 CAM = CameraModel.default(320, 240)
 LAG = 3
 SD_FIELDS = ('knee_scale_sd', 'shoulder_scale_sd', 'elbow_scale_sd', 'shoulder_offset_sd', 'hip_offset_sd',
-             'knee_offset_sd')
+             'knee_offset_sd', 'trunk_lean_sd')
 
 
 def _run_gen(gen):
@@ -211,7 +211,9 @@ def test_a_flexed_trunk_is_fitted_as_a_lean_not_as_bent_legs():
     fitter, res = _fit(walk, masks)
     upright, res0 = _fit(walk, masks, tune_trunk_lean=False)
     assert math.degrees(fitter.person.trunk_lean) == pytest.approx(12.0, abs=3.0)
-    assert upright.person.trunk_lean == 0.0
+    assert res[-1].trunk_lean == fitter.person.trunk_lean
+    assert 0 < res[-1].trunk_lean_sd < 0.5 * math.radians(fitter.config.trunk_lean_sd_deg)
+    assert upright.person.trunk_lean == 0.0 and res0[-1].trunk_lean == 0.0 and math.isnan(res0[-1].trunk_lean_sd)
     assert abs(fitter.person.hip_offset) < abs(upright.person.hip_offset) - math.radians(3.0)
     assert _leg_rmse(walk, res) < _leg_rmse(walk, res0) - 1.5, (_leg_rmse(walk, res), _leg_rmse(walk, res0))
 
@@ -222,7 +224,8 @@ def test_factor_sds_are_published_and_bounded_by_the_prior():
     c = fitter.config
     prior_sd = {'knee_scale_sd': c.knee_scale_sd, 'shoulder_scale_sd': c.shoulder_scale_sd,
                 'elbow_scale_sd': c.elbow_scale_sd, 'shoulder_offset_sd': math.radians(c.shoulder_offset_sd_deg),
-                'hip_offset_sd': math.radians(c.hip_offset_sd_deg), 'knee_offset_sd': math.radians(c.knee_offset_sd_deg)}
+                'hip_offset_sd': math.radians(c.hip_offset_sd_deg), 'knee_offset_sd': math.radians(c.knee_offset_sd_deg),
+                'trunk_lean_sd': math.radians(c.trunk_lean_sd_deg)}
     for name in SD_FIELDS:
         v = getattr(res[-1], name)
         assert 0 < v <= prior_sd[name] + 1e-12, name

@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 from sensor_msgs.msg import CameraInfo, Image
 
 from gait_common.msgconv import fill_image_msg, set_stamp
 from gait_fitter.config import FitterConfig
+from gait_fitter.fitdata import FitResult
 from gait_fitter.processor import FitterProcessor
 from gait_msgs.msg import GaitCycle
 
@@ -83,3 +86,15 @@ def test_reconfigure_releases_what_the_old_fitter_held_and_fits_on_with_the_new_
     assert late[0].reason == 'no_gait_cycle' and 'hold_max_frames=2' in late[0].detail
     assert [s.frame_index for s in p.flush().statuses] == [6, 7]
     assert p.counters.frames == 8
+
+
+def test_every_float_of_a_result_reaches_its_frame_status():
+    """Each float field of a FitResult (factors, offsets, trunk lean, their SDs) is copied to the FrameStatus
+    field of the same name: a field added to one and not the other fails here."""
+    floats = [f.name for f in dataclasses.fields(FitResult) if f.type in ('float', float)]
+    r = FitResult(3, 5_000_000_123, True, 'none', **{n: 0.5 + k for k, n in enumerate(floats)})
+    m = FitterProcessor.status_msg(r)
+    assert (m.header.stamp.sec, m.header.stamp.nanosec) == (5, 123) and m.frame_index == 3
+    assert {'trunk_lean', 'trunk_lean_sd', 'kappa_sd'} <= set(floats)
+    for k, n in enumerate(floats):
+        assert getattr(m, n) == 0.5 + k, n

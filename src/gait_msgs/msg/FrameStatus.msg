@@ -41,6 +41,7 @@ float64 person_height_m         # estimated standing height used for the body mo
 float64 shoulder_offset         # offset added to the scaled shoulder curve (rad; + = arms further forward)
 float64 hip_offset              # offset added to both scaled hip curves (rad; + = thighs further forward)
 float64 knee_offset             # offset added to both scaled knee curves (rad; + = more flexed)
+float64 trunk_lean              # forward lean of the upper body about the hip line (rad; + = forward; 0 = held upright)
 # How well the silhouettes determined each factor: its posterior SD from the curvature of the factor search's
 # objective (prior + image evidence). Near the prior SD (FitterConfig *_sd) the images said little; NaN before
 # the first factor search, with tuning off, and in per-frame mode.
@@ -50,4 +51,5 @@ float64 elbow_scale_sd          # posterior SD of elbow_scale (factor units)
 float64 shoulder_offset_sd      # posterior SD of shoulder_offset (rad)
 float64 hip_offset_sd           # posterior SD of hip_offset (rad)
 float64 knee_offset_sd          # posterior SD of knee_offset (rad)
+float64 trunk_lean_sd           # posterior SD of trunk_lean (rad)
 float64 kappa_sd                # posterior SD of kappa (prior + footprint steps); NaN where a silhouette estimate enters
