@@ -15,6 +15,9 @@ own, in-process: :func:`gait_bringup.import_footage.import_footage`) into an inp
 - ``prior_contact``: the same with the phase from the true initial contacts (the first frame of each
   double-support interval, where the truth has it): the normative curves' phase 0 is the initial contact, a
   frame or two before the key frame (maximal ankle separation), and the prior is sensitive to that shift;
+- ``bound``: the motion model's per-joint scale and offset and one phase shift fitted by least squares to the
+  truth itself (:func:`gait_eval.fit_score.model_bound`): not a method but the limit of the model class, what a
+  fitter with this motion model could at best score; the gap between it and a tuned row is estimation error;
 - ``prior``: ``process --prior-only``: the same pipeline with every factor and offset held at its prior
   (the fitter's own key frames, phase and placement);
 - ``offline``: ``process`` (the defaults: whole sequence, factors searched once);
@@ -62,10 +65,12 @@ from gait_eval.paths import data_root, workspace_root
 
 ROOT = workspace_root()
 #: Rows in report order, and their labels.
-ROWS = ('prior_true', 'prior_contact', 'prior', 'offline', 'live', 'per_frame')
-LABELS = {'prior_true': 'prior, true phase', 'prior_contact': 'prior, true contacts', 'prior': 'prior, own phase',
-          'offline': 'tuned offline',
+ROWS = ('prior_true', 'prior_contact', 'bound', 'prior', 'offline', 'live', 'per_frame')
+LABELS = {'prior_true': 'prior, true phase', 'prior_contact': 'prior, true contacts',
+          'bound': 'bound: best scale + offset', 'prior': 'prior, own phase', 'offline': 'tuned offline',
           'live': 'tuned live', 'per_frame': 'per-frame'}
+#: The rows computed from the truth alone (no ``process`` run): joint angles only.
+TRUTH_ROWS = ('prior_true', 'prior_contact', 'bound')
 #: The ``process`` rows: keyword arguments of process_bag (``mode`` goes into the fitter's parameters).
 PROCESS_ROWS: dict[str, dict[str, Any]] = {'prior': {'prior_only': True}, 'offline': {}, 'live': {'online': True},
                                            'per_frame': {'mode': 'per_frame'}}
@@ -360,9 +365,10 @@ def run_all(seqs: list[Sequence], *, rows: tuple[str, ...], work: Path, jobs: in
         if not (s.has_angles and 'prep' in results[s.name]):
             continue
         gt = fit_score.load_ground_truth(Path(results[s.name]['prep']['folder']) / 'gt.json')
-        for row, at in (('prior_true', 'key_frames'), ('prior_contact', 'contacts')):
+        for row, at in (('prior_true', 'key_frames'), ('prior_contact', 'contacts'), ('bound', 'key_frames')):
             if row in rows and (at == 'key_frames' or len(gt.initial_contacts) >= 2):
-                results[s.name]['rows'][row] = fit_score.prior_true_phase(gt, at=at)
+                results[s.name]['rows'][row] = fit_score.model_bound(gt, at=at) if row == 'bound' else \
+                    fit_score.prior_true_phase(gt, at=at)
                 log(f'   {s.name:22s} {row:10s} ' + row_text(results[s.name]['rows'][row]))
         results[s.name]['rows'] = {r: results[s.name]['rows'][r] for r in rows if r in results[s.name]['rows']}
     return results, failures
@@ -606,7 +612,16 @@ def machine_info() -> dict:
             'loadavg': sysinfo.loadavg()}
 
 
+def _bound_text(b: dict) -> str:
+    """The fitted scales and offsets of a ``bound`` row, short."""
+    parts = [f'shift {b["shift"]:+.3f}']
+    parts += [f'{j} {b[j][0]:.2f} {b[j][1]:+.1f} deg' for j in fit_score.JOINTS if math.isfinite(b[j][0])]
+    return ', '.join(parts)
+
+
 def _factor_text(r: dict) -> str:
+    if 'bound' in r:
+        return _bound_text(r['bound'])
     f = r.get('factors') or {}
     if not f or not math.isfinite(f.get('knee_scale', {}).get('median', math.nan)):
         return '-'
@@ -638,7 +653,7 @@ def _angle_tables(results: dict, names: list[str], rows: tuple[str, ...], *, mea
     cols = [r for r in rows if any(r in results[n]['rows'] for n in names)]
     for key, title in (('hip_knee', 'hip+knee RMSE (deg)'), ('shoulder_elbow', 'shoulder+elbow RMSE (deg)'),
                        ('iou', 'model IoU'), ('f1', 'key-frame F1 (+-2)')):
-        use = [c for c in cols if c not in ('prior_true', 'prior_contact') or key in ('hip_knee', 'shoulder_elbow')]
+        use = [c for c in cols if c not in TRUTH_ROWS or key in ('hip_knee', 'shoulder_elbow')]
         L += [f'**{title}**', '', '| sequence | ' + ' | '.join(LABELS[c] for c in use) + ' |',
               '|---|' + '---|' * len(use)]
         for n in names:
@@ -768,6 +783,12 @@ def write_markdown(path: Path, results: dict, seqs: list[Sequence], *, rows: tup
           'are the renderer\'s `double_support` flags (mocap_renders) or a 2 cm threshold on the lowest sole point '
           '(capsule renders; DeepMimic\'s retargeted walks have double support of one to four frames, so their '
           'contact timing is irregular);',
+          '- **bound: best scale + offset**: a scale and an offset per joint (hip, knee, shoulder, elbow; left and '
+          'right alike) and one phase shift (within +-0.1 cycle of the true key frames\' phase) fitted by least '
+          'squares to the truth itself (`fit_score.model_bound`). Not a method: it is the limit of the motion model, '
+          'the least error any fit of these curves can reach, so a tuned row\'s error above it is estimation error '
+          'and the bound itself is model error. The fitter has no elbow offset, so the elbow bound is lower than the '
+          'fitter could reach; the factors column gives the fitted shift (cycles), scales and offsets;',
           '- **prior, own phase**: `process --prior-only` (kappa, knee, shoulder, elbow and width factors 1, shoulder '
           'offset 0; the fitter\'s own key frames, phase, placement and height);',
           '- **tuned offline**: `process` (the defaults: the whole sequence, factors searched once);',
@@ -836,16 +857,18 @@ def write_markdown(path: Path, results: dict, seqs: list[Sequence], *, rows: tup
 def headline(results: dict, names: list[str], rows: tuple[str, ...]) -> list[str]:
     """The console headline: hip+knee / shoulder+elbow per sequence and row, and the mean."""
     use = [r for r in rows if any(r in results[n]['rows'] for n in names)]
-    lines = [f'{"sequence":24s} ' + ' '.join(f'{LABELS[r]:>18s}' for r in use)]
-    for n in names:
-        cells = []
-        for r in use:
-            x = results[n]['rows'].get(r)
-            cells.append(f'{_f(x["hip_knee"]):>8s} / {_f(x["shoulder_elbow"]):>6s}  ' if x else ' ' * 18)
-        lines.append(f'{n:24s} ' + ' '.join(f'{c:>18s}' for c in cells))
+    w = {r: max(18, len(LABELS[r])) for r in use}
+
+    def cell(x: dict | None) -> str:
+        return f'{_f(x["hip_knee"]):>8s} / {_f(x["shoulder_elbow"]):>6s}' if x else ''
+
+    def line(title: str, cells: list[dict | None]) -> str:
+        return f'{title:24s} ' + ' '.join(f'{cell(x):>{w[r]}s}' for x, r in zip(cells, use, strict=True))
+
+    lines = [f'{"sequence":24s} ' + ' '.join(f'{LABELS[r]:>{w[r]}s}' for r in use)]
+    lines += [line(n, [results[n]['rows'].get(r) for r in use]) for n in names]
     m = group_means(results, names, tuple(use))
-    lines.append(f'{"mean":24s} ' + ' '.join(f'{_f(m[r]["hip_knee"]):>8s} / {_f(m[r]["shoulder_elbow"]):>6s}  '
-                                              for r in use))
+    lines.append(line('mean', [m[r] for r in use]))
     return lines
 
 

@@ -25,8 +25,9 @@ Scores, all over ``person_frames``:
 - the fitted factors from ``gait/status`` (kappa, every ``*_scale`` and ``*_offset`` field (in degrees), height):
   median, min and max over the fitted person frames.
 
-:func:`prior_true_phase` gives the normative curves at the ground-truth phase (no fitting) and
-:func:`score_poses` scores any pose array the same way.
+:func:`prior_true_phase` gives the normative curves at the ground-truth phase (no fitting),
+:func:`model_bound` the motion model's per-joint scale and offset and one phase shift fitted to the truth itself
+(the limit of the model class, not a method), and :func:`score_poses` scores any pose array the same way.
 """
 
 from __future__ import annotations
@@ -438,6 +439,87 @@ def prior_true_phase(gt: GroundTruth, motion=None, *, at: str = 'key_frames') ->
     pred = motion.angles(true_phase(gt, at=at)[person])
     res = score_poses(pred, gt.angles[person])
     res.update(frames=len(person), fitted=len(person))
+    return res
+
+
+def model_bound(gt: GroundTruth, motion=None, *, at: str = 'key_frames', max_shift: float = 0.1,
+                n_shifts: int = 41) -> dict:
+    """The best the motion model can do on this walk: per-joint scale and offset and one phase shift fitted to the
+    truth itself.
+
+    For every shift ``s`` in ``linspace(-max_shift, max_shift, n_shifts)`` (cycles) added to :func:`true_phase`,
+    and for the truth as it is and with its sides swapped, each curve ``j`` (hip, knee, shoulder, elbow) is fitted
+    as ``angle = a_j * curve_j(phase + s) + b_j`` by linear least squares over both sides pooled (the left column
+    against the curve half a cycle earlier), over the person frames where that column has truth. The shift and
+    assignment with the least squared error summed over every column with truth are kept, and the fitted curves
+    are scored with :func:`score_poses`.
+
+    This uses the truth, so it is not a method: it is a lower bound of what any fitter with this motion model
+    (a scale and an offset per joint, one phase shift for the sequence, kappa the hip scale) could score, on the
+    grid of shifts searched (the elbow offset, which the motion model lacks, only makes the bound lower). What a
+    fitter scores above it is estimation error; the bound itself is the error of the model class. Its summed
+    squared error is never above that of :func:`prior_true_phase` (scale 1, offset 0 and shift 0 are among the
+    candidates when ``n_shifts`` is odd), though one group alone can be.
+
+    Parameters
+    ----------
+    gt : GroundTruth
+        The truth (angles, person frames, key frames or contacts for the phase).
+    motion : gait_fitter.motion.MotionModel, optional
+        The motion model (default :meth:`MotionModel.default`).
+    at : {'key_frames', 'contacts'}
+        Where the phase comes from (:func:`true_phase`).
+    max_shift : float
+        Largest phase shift searched either way (cycles, >= 0).
+    n_shifts : int
+        Number of shifts on the grid (>= 1; odd includes 0).
+
+    Returns
+    -------
+    dict
+        The keys of :func:`prior_true_phase` and ``bound``: ``{'shift': s (cycles), 'hip': (scale, offset_deg),
+        'knee': ..., 'shoulder': ..., 'elbow': ...}``; a joint without truth has NaN scale and offset and scores NaN.
+    """
+    from gait_fitter.motion import LEFT_PHASE_OFFSET, MotionModel
+
+    if not (math.isfinite(max_shift) and max_shift >= 0):
+        msg = f'max_shift must be a finite number >= 0, got {max_shift!r}'
+        raise ValueError(msg)
+    if int(n_shifts) != n_shifts or n_shifts < 1:
+        msg = f'n_shifts must be an integer >= 1, got {n_shifts!r}'
+        raise ValueError(msg)
+    motion = motion or MotionModel.default()
+    person = [int(i) for i in gt.person_frames]
+    phase = true_phase(gt, at=at)[person]
+    truth = gt.angles[person]
+    options = (truth, swap_sides(truth))
+    best: tuple[float, float, list[tuple[float, float]]] | None = None
+    for s in np.linspace(-max_shift, max_shift, int(n_shifts)):
+        right, left = motion.curves(phase + s), motion.curves(phase + s - LEFT_PHASE_OFFSET)
+        for t in options:
+            sse, fits = 0.0, []
+            for j in range(len(JOINTS)):
+                x = np.concatenate([left[:, j], right[:, j]])
+                y = np.concatenate([t[:, 2 * j], t[:, 2 * j + 1]])
+                ok = np.isfinite(y)
+                if not ok.any():
+                    fits.append((math.nan, math.nan))
+                    continue
+                A = np.stack([x[ok], np.ones(int(ok.sum()))], axis=1)
+                (a, b), *_ = np.linalg.lstsq(A, y[ok], rcond=None)
+                sse += float(np.sum((A @ (a, b) - y[ok]) ** 2))
+                fits.append((float(a), float(b)))
+            if best is None or sse < best[0]:
+                best = (sse, float(s), fits)
+    assert best is not None  # n_shifts >= 1
+    _, shift, fits = best
+    sc, off = ([0.0 if math.isnan(f[k]) else f[k] for f in fits] for k in (0, 1))  # a joint without truth: 0
+    pred = motion.angles(phase + shift, hip_scale=sc[0], knee_scale=sc[1], shoulder_scale=sc[2], elbow_scale=sc[3],
+                         hip_offset=off[0], knee_offset=off[1], shoulder_offset=off[2])
+    pred[:, 6:8] += off[3]  # the elbow offset: the motion model has none, the bound fits one like the others
+    res = score_poses(pred, truth)
+    res.update(frames=len(person), fitted=len(person))
+    res['bound'] = {'shift': shift, **{j: (f[0], math.degrees(f[1])) for j, f in zip(JOINTS, fits, strict=True)}}
     return res
 
 

@@ -76,7 +76,7 @@ def tiny(tmp_path_factory):
     mine[0].plot = True
     # A sequence whose footage is missing fails on its own; the others still run.
     broken = bf.Sequence('broken', 'casia', 'no footage', source=data / 'absent.avi')
-    results, failures = bf.run_all([*mine, broken], rows=('prior_true', 'prior', 'offline'), work=work, jobs=1,
+    results, failures = bf.run_all([*mine, broken], rows=('prior_true', 'bound', 'prior', 'offline'), work=work, jobs=1,
                                    log=lambda *a: None)
     return seqs, skipped, mine, results, failures
 
@@ -94,7 +94,7 @@ def test_rows_through_import_and_process(tiny):
     assert len(failures) == 1 and failures[0].startswith('broken import')
     assert results['broken']['rows'] == {}
     rows = results['tiny-walk']['rows']
-    assert list(rows) == ['prior_true', 'prior', 'offline']
+    assert list(rows) == ['prior_true', 'bound', 'prior', 'offline']
     prior = rows['prior']
     assert prior['fitted'] == prior['frames'] > 40
     # --prior-only: every factor and offset exactly at the prior in FrameStatus.
@@ -103,6 +103,9 @@ def test_rows_through_import_and_process(tiny):
     assert prior['factors']['shoulder_offset_deg']['max'] == 0.0
     # The walk is the normative model drawn by the fitter's own body: the prior is close, the overlap high.
     assert rows['prior_true']['hip_knee'] < 2.0
+    # The model's scales and offsets fitted to the truth itself can only do better than the prior.
+    assert rows['bound']['hip_knee'] <= rows['prior_true']['hip_knee']
+    assert set(rows['bound']['bound']) == {'shift', 'hip', 'knee', 'shoulder', 'elbow'}
     for r in ('prior', 'offline'):
         assert rows[r]['hip_knee'] < 8.0 and rows[r]['iou'] > 0.7, (r, rows[r]['hip_knee'], rows[r]['iou'])
         assert rows[r]['key_frames']['f1'] >= 0.8
@@ -117,11 +120,15 @@ def test_report_and_plots(tiny, tmp_path):
 
     _, skipped, mine, results, _ = tiny
     machine = bf.machine_info()
-    md = bf.write_markdown(tmp_path / 'fitting.md', results, mine, rows=('prior_true', 'prior', 'offline'),
+    md = bf.write_markdown(tmp_path / 'fitting.md', results, mine, rows=('prior_true', 'bound', 'prior', 'offline'),
                            machine=machine, command='test', wall_s=1.0, skipped=skipped, plots=[], jobs=1)
     assert '## Targets' in md and '## Data sources and licences' in md
     assert '| tiny-walk |' in md and 'prior, true phase' in md and 'tuned offline' in md
     assert 'tuned offline never worse than the prior with its own phase' in md
+    # The bound is a row of the angle tables and the per-joint table (with its fitted factors), not of the IoU one.
+    tables = {t.split('**')[0]: t for t in md.split('\n\n**')[1:]}
+    assert bf.LABELS['bound'] in tables['hip+knee RMSE (deg)'] and bf.LABELS['bound'] not in tables['model IoU']
+    assert f'| tiny-walk | {bf.LABELS["bound"]}' in md and '| shift ' in md
     lines = bf.headline(results, ['tiny-walk'], ('prior', 'offline'))
     assert lines[1].startswith('tiny-walk') and lines[-1].startswith('mean')
     bf.curve_plot(results, 'tiny-walk', tmp_path / 'curves.png', rows=('prior', 'offline'))

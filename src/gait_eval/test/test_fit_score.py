@@ -148,3 +148,65 @@ def test_phase_from_initial_contacts(tmp_path):
     assert fs.prior_true_phase(gt, motion, at='key_frames')['hip_knee'] > 1.0
     with pytest.raises(ValueError, match="'key_frames' or 'contacts'"):
         fs.true_phase(gt, at='heel')
+
+
+def _scaled_walk(motion, phase, elbow_offset_deg=-6.0):
+    """The motion model with every factor and offset away from the prior (the elbow offset added by hand)."""
+    a = motion.angles(phase, hip_scale=1.1, knee_scale=0.9, shoulder_scale=1.3, elbow_scale=0.8,
+                      hip_offset=math.radians(-3), knee_offset=math.radians(5), shoulder_offset=math.radians(4))
+    a[:, 6:8] += math.radians(elbow_offset_deg)
+    return a
+
+
+def test_model_bound_recovers_scales_offsets_and_shift(tmp_path):
+    from gait_fitter.motion import MotionModel
+
+    motion = MotionModel.default()
+    n, keys = 70, [5, 22, 39, 56]  # whole-frame half cycles: the true phase is exact
+    phase_true = (np.arange(n) - 5) / 34.0
+    want = {'hip': (1.1, -3.0), 'knee': (0.9, 5.0), 'shoulder': (1.3, 4.0), 'elbow': (0.8, -6.0)}
+    # The second walk has the other leg leading at the first key frame: the same fit with the sides swapped.
+    for lead, swapped in ((0.0, False), (0.5, True)):
+        gt = fs.load_ground_truth(_gt_file(tmp_path, _scaled_walk(motion, phase_true + lead + 0.02), keys))
+        r = fs.model_bound(gt, motion)
+        assert r['bound']['shift'] == pytest.approx(0.02, abs=1e-9)
+        for j, (scale, offset_deg) in want.items():
+            assert r['bound'][j][0] == pytest.approx(scale, abs=1e-6), j
+            assert r['bound'][j][1] == pytest.approx(offset_deg, abs=1e-4), j
+        assert r['hip_knee'] < 1e-4 and r['shoulder_elbow'] < 1e-4
+        assert r['swapped'] is swapped and r['frames'] == r['fitted'] == n
+        prior = fs.prior_true_phase(gt, motion)
+        assert prior['hip_knee'] > 2.0 and prior['shoulder_elbow'] > 2.0  # the prior cannot follow the factors
+
+
+def test_model_bound_is_never_worse_than_the_prior(tmp_path):
+    from gait_fitter.motion import MotionModel
+
+    motion = MotionModel.default()
+    rng = np.random.default_rng(1234)
+    n, keys = 80, [6, 22, 39, 55, 72]  # uneven half cycles and noise: no exact fit
+    phase = np.interp(np.arange(n), keys, 0.5 * np.arange(len(keys)))
+    for a in (motion.angles(phase), _scaled_walk(motion, phase - 0.03)):
+        gt = fs.load_ground_truth(_gt_file(tmp_path, a + rng.normal(0.0, math.radians(2), a.shape), keys))
+        r, prior = fs.model_bound(gt, motion), fs.prior_true_phase(gt, motion)
+        for g in ('hip_knee', 'shoulder_elbow'):
+            assert 1.0 < r[g] <= prior[g] + 1e-9, (g, r[g], prior[g])  # the noise (2 deg) stays
+    with pytest.raises(ValueError, match='n_shifts'):
+        fs.model_bound(gt, motion, n_shifts=0)
+    with pytest.raises(ValueError, match='max_shift'):
+        fs.model_bound(gt, motion, max_shift=-0.1)
+
+
+def test_model_bound_skips_a_joint_without_truth(tmp_path):
+    from gait_fitter.motion import MotionModel
+
+    motion = MotionModel.default()
+    phase_true = (np.arange(70) - 5) / 34.0
+    a = _scaled_walk(motion, phase_true + 0.02)
+    a[:, 4:] = np.nan  # no arm truth
+    gt = fs.load_ground_truth(_gt_file(tmp_path, a, [5, 22, 39, 56]))
+    r = fs.model_bound(gt, motion)
+    assert r['hip_knee'] < 1e-4 and math.isnan(r['shoulder_elbow'])
+    assert math.isnan(r['rmse']['shoulder']) and math.isnan(r['rmse']['elbow'])
+    assert all(math.isnan(v) for v in (*r['bound']['shoulder'], *r['bound']['elbow']))
+    assert r['bound']['knee'][0] == pytest.approx(0.9, abs=1e-6)
