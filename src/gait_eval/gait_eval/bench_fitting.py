@@ -632,7 +632,7 @@ def _factor_text(r: dict) -> str:
             return None
         s = format(v['median'], spec)
         s += f' ({format(v["min"], spec)}..{format(v["max"], spec)})' if v['max'] - v['min'] > 0.005 else ''
-        sd = f.get(key.replace('_offset_deg', '_offset_sd_deg') if key.endswith('_offset_deg') else key + '_sd')
+        sd = f.get(key[:-len('_deg')] + '_sd_deg' if key.endswith('_deg') else key + '_sd')
         if sd is not None and math.isfinite(sd['median']):  # the fitter's confidence, where it publishes one
             s += f' +-{sd["median"]:.2f}'
         return s
@@ -643,6 +643,8 @@ def _factor_text(r: dict) -> str:
               if k.endswith('_offset_deg')]
     parts += [f'{k[:-len("_scale")]} {one(k)}' for k in f
               if k.endswith('_scale') and k not in ('knee_scale', 'shoulder_scale', 'elbow_scale')]
+    if 'trunk_lean_deg' in f and math.isfinite(f['trunk_lean_deg']['median']):
+        parts.append(f'trunk lean {one("trunk_lean_deg", "+.1f")} deg')
     if 'person_height_m' in f:
         parts.append(f'height {one("person_height_m")} m')
     return ', '.join(parts)
@@ -804,7 +806,7 @@ def write_markdown(path: Path, results: dict, seqs: list[Sequence], *, rows: tup
           '- Key frames: F1 with one-to-one matching within +-2 frames; a detection on a `key_frames_dontcare` frame '
           'counts neither way. Footprints: a true footprint is found when a published one has its mid-stance within '
           '+-4 frames and its image point within 10 % of the person\'s height.',
-          '- Factors: kappa, every `*_scale` and `*_offset` field of `gait/status` and the height, median over the '
+          '- Factors: kappa, every `*_scale` and `*_offset` field of `gait/status`, the trunk lean and the height, median over the '
           'fitted person frames (range when they change: live, and kappa per key frame), with the posterior SD '
           '(`*_sd`) where `gait/status` has one.',
           '- CPU: `time.process_time()` of the three stages in `process`, per input frame (total, and the fitter '

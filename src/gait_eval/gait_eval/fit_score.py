@@ -22,7 +22,7 @@ Scores, all over ``person_frames``:
   ``key_frames_dontcare`` frame counts neither way, nor does one outside the person frames;
 - footprints: a true footprint is found when a published one has its mid-stance frame within
   +-``FOOTPRINT_TOL_FRAMES`` and its image point within ``FOOTPRINT_TOL_HEIGHT`` of the person's height;
-- the fitted factors from ``gait/status`` (kappa, every ``*_scale`` and ``*_offset`` field (in degrees), height):
+- the fitted factors from ``gait/status`` (kappa, every ``*_scale`` and ``*_offset`` field and the trunk lean (in degrees), height):
   median, min and max over the fitted person frames.
 
 :func:`prior_true_phase` gives the normative curves at the ground-truth phase (no fitting),
@@ -346,7 +346,9 @@ def match_footprints(found: list[tuple[int, float, float]], truth: list[dict], *
 
 
 #: FrameStatus fields reported as factors, besides every ``*_scale`` and ``*_offset`` field and their ``*_sd``.
-_FACTOR_FIELDS = ('kappa', 'person_height_m')
+_FACTOR_FIELDS = ('kappa', 'person_height_m', 'trunk_lean', 'trunk_lean_sd')
+#: Factor fields that are angles (rad in the message, reported in degrees as ``<field>_deg``).
+_ANGLE_SUFFIXES = ('_offset', '_offset_sd', 'trunk_lean', 'trunk_lean_sd')
 
 
 def _factor_fields(msg) -> list[str]:
@@ -358,15 +360,15 @@ def _factor_fields(msg) -> list[str]:
 
 
 def factors_of(statuses: list) -> dict[str, dict[str, float]]:
-    """{field: {'median', 'min', 'max'}} of the factor fields of fitted FrameStatus messages (offsets and their
-    SDs, rad in the message, as ``<field>_deg`` in degrees)."""
+    """{field: {'median', 'min', 'max'}} of the factor fields of fitted FrameStatus messages (offsets, the trunk
+    lean and their SDs, rad in the message, as ``<field>_deg`` in degrees)."""
     if not statuses:
         return {}
     out = {}
     for f in _factor_fields(statuses[0]):
         v = np.array([float(getattr(s, f)) for s in statuses])
         v = v[np.isfinite(v)]
-        if f.endswith(('_offset', '_offset_sd')):
+        if f.endswith(_ANGLE_SUFFIXES):
             f, v = f + '_deg', np.degrees(v)
         out[f] = {'median': float(np.median(v)), 'min': float(v.min()), 'max': float(v.max())} if v.size else \
             {'median': math.nan, 'min': math.nan, 'max': math.nan}
