@@ -67,11 +67,10 @@ from gait_fitter.scoring import Correction, Scorer
 from gait_fitter.timeline import Timeline, Timing
 from gait_fitter.tuning import Tuner
 
-#: Counters of ``GaitFitter.stats``: RQI evaluations of each search, searches run, renders.
 #: FitResult field of each factor's posterior SD -> its name in ``Person.factor_sd``.
-_SD_FIELDS = {'knee_scale_sd': 'knee', 'shoulder_scale_sd': 'shoulder', 'elbow_scale_sd': 'elbow',
-              'shoulder_offset_sd': 'shoulder_offset', 'hip_offset_sd': 'hip_offset', 'knee_offset_sd': 'knee_offset',
-              'trunk_lean_sd': 'trunk_lean'}
+_SD_FIELDS = {'knee_scale_sd': 'knee', 'shoulder_scale_sd': 'shoulder', 'elbow_scale_sd': 'elbow'} | {
+    f'{n}_sd': n for n in ('shoulder_offset', 'hip_offset', 'knee_offset', 'trunk_lean')}
+#: Counters of ``GaitFitter.stats``: RQI evaluations of each search, searches run, renders.
 STAT_KEYS = ('knee_evals', 'arm_evals', 'kappa_evals', 'searches', 'per_frame_evals', 'time_evals', 'width_evals',
              'height_evals', 'position_evals', 'assignment_evals', 'renders')
 
