@@ -48,6 +48,11 @@ class FitterConfig:
     #: Phase of the first key frame seen: 0.0 (right leg leading) or 0.5 (left leading); with 'auto' the
     #: hypothesis tried first (kept on a tie).
     first_key_frame_phase: float = 0.0
+    #: With 'auto', in the whole-sequence search (``release='end'``): when the two hypotheses' RQIs at the first
+    #: key frame differ by less than this, the whole search runs under both and the one whose tuned model scores
+    #: the higher mean RQI over the search frames is kept (in a side view the two differ by a few thousandths,
+    #: and the coin flip changed the tuned fit by 0.05 RQI). 0 = decide at the first key frame only.
+    leg_assignment_tie: float = ranged(0.01, 0.0, 1.0)
     #: Percentile of the masks' bottom rows taken as the near foot's floor contact (the walking line's depth).
     feet_row_percentile: float = ranged(90.0, 0.0, 100.0)
     #: Where the footprint point lies along the foot, 0 = heel .. 1 = toe (static points of the whole sole: 0.5).

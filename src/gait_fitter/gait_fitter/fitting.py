@@ -154,15 +154,14 @@ class GaitFitter:
         out: list[FitResult] = []
         tl, rel = self.timeline, self.release
         if tl.key_frames:
-            self._prepare()
-            self._run(0)
+            self._settle()
             rel.end_warmup()
             if self.config.release == 'end' and rel.held:
                 if self.tuner.enabled:
-                    self.tuner.queue_full_search()  # then the key instants
+                    self.tuner.whole_search(self._settle)
                 else:
                     self.tuner.refine_key_instants(redo=True)
-                self._run(0)
+                    self._run(0)
         while rel.held:
             h = rel.held.popleft()
             if tl.key_frames:
@@ -178,8 +177,7 @@ class GaitFitter:
 
         With ``prior_only`` the factors stay at their prior (only the pending placement searches run)."""
         if self.timeline.key_frames:
-            self._prepare()
-            self._run(0)
+            self._settle()
             if not self.config.prior_only:
                 self.tuner.queue_full_search()
                 self._run(0)
@@ -251,6 +249,10 @@ class GaitFitter:
         # the key frames are searched again.
         for kf in self.timeline.key_frames:
             kf.sil_pending = kf.time_pending = False
+
+    def _settle(self) -> None:
+        self._prepare()
+        self._run(0)
 
     def _prepare(self) -> None:
         """Bring the key-frame records (height, feet, step) up to date and queue the searches they need.

@@ -4,7 +4,8 @@ Left/right. In a lateral silhouette they are not quite ambiguous: the near leg i
 pixels lower (perspective, camera above the floor), so a mirrored pose has IoU ~0.75-0.85 with the original.
 ``leg_assignment='auto'`` (default) therefore tries both hypotheses at the first key frame and keeps the one
 with the higher mean RQI over the buffered frames (``first_key_frame_phase`` first, kept on a tie); ``'fixed'``
-uses ``first_key_frame_phase``. The poses of both use the quick key-frame placement (feet extent of the mask).
+uses ``first_key_frame_phase``. Offline, where the two scored within ``leg_assignment_tie``, the whole-sequence
+search runs under both and keeps the better tuned model (:meth:`Tuner.whole_search`). The poses of both use the quick key-frame placement (feet extent of the mask).
 
 Key instants (``key_frame_time_range_s`` > 0; off online, on in the offline overrides). Key frames come as whole
 frames (the valley frame), up to half a frame or more from the true double support; with a planted foot a
@@ -37,8 +38,10 @@ False) runs none of these factor searches; ``prior_cell_m`` 0 drops the prior (t
 
 from __future__ import annotations
 
+import copy
+import dataclasses
 import math
-from collections.abc import Generator
+from collections.abc import Callable, Generator
 
 import numpy as np
 
@@ -137,6 +140,62 @@ class Tuner:
         finally:
             self._assign_queued = False
             tl.dirty = True
+
+    def whole_search(self, settle: Callable[[], None]) -> None:
+        """The whole-sequence search, then the key instants, each run to its end by ``settle`` (the fitter's
+        update and search loop); where the first key frame's leg assignments tied (:meth:`assignment_tied`), again
+        under the other assignment, keeping the one whose tuned model scores the higher :meth:`search_score`."""
+        self.queue_full_search()
+        settle()
+        if not self.assignment_tied():
+            return
+        q = self.search_score()
+        first = self.other_assignment()
+        settle()  # the key frames' feet and steps under the other assignment
+        self.queue_full_search()
+        settle()
+        self.refine_key_instants(redo=True)
+        settle()
+        if self.search_score() <= q:
+            self.restore(first)
+
+    def assignment_tied(self) -> bool:
+        """The first key frame's two leg assignments scored within ``leg_assignment_tie`` ('auto' only)."""
+        sc, c = self.leg_assignment_scores, self.config
+        return c.leg_assignment == 'auto' and sc is not None and abs(sc[0] - sc[1]) < c.leg_assignment_tie
+
+    def search_score(self) -> float:
+        """Mean RQI of the search frames with the current factors and build (synchronous; no prior term)."""
+        p, pl = self.person, self.placement
+        poses = [(f, pl.pose_at(tm, f, p.knee, p.shoulder, p.elbow)[0]) for f, tm in self.search_frames()]
+        gen = self.scorer.mean_score(poses)
+        while True:
+            try:
+                next(gen)
+            except StopIteration as stop:
+                return float(stop.value)
+
+    def other_assignment(self) -> tuple[float, Person, list[KeyFrame], dict[str, float]]:
+        """Switch to the other leg assignment (the key frames' measurements are redone); returns what to give
+        :meth:`restore` to come back: the phase of the first key frame, the person, the key frames, the spans."""
+        tl = self.timeline
+        saved = (tl.phase0, copy.copy(self.person), copy.deepcopy(tl.key_frames), dict(self._spans))
+        tl.set_phase0((tl.phase0 + 0.5) % 1.0)
+        tl.version += 1
+        tl.dirty = True
+        return saved
+
+    def restore(self, saved: tuple[float, Person, list[KeyFrame], dict[str, float]]) -> None:
+        """Back to the state :meth:`other_assignment` saved."""
+        tl = self.timeline
+        phase0, person, key_frames, spans = saved
+        tl.phase0 = phase0
+        tl.key_frames[:] = key_frames
+        tl.version += 1
+        tl.dirty = False
+        for f in dataclasses.fields(Person):
+            setattr(self.person, f.name, getattr(person, f.name))
+        self._spans = spans
 
     # -- key instants ----------------------------------------------------------------------------------
     def refine_key_instants(self, *, redo: bool) -> None:

@@ -246,3 +246,18 @@ def test_the_prior_weighs_against_the_image_evidence():
     _, res_t = _fit(walk, masks, knee_scale_sd=1e-3)
     assert res_t[-1].knee_scale == pytest.approx(1.0, abs=5e-3)
     assert 0.5e-3 < res_t[-1].knee_scale_sd <= 1e-3
+
+
+def test_a_tied_leg_assignment_is_searched_both_ways_and_the_better_kept():
+    """Offline, where the first key frame's two leg assignments tie, the whole search runs under both. On the
+    fitter's own walker the first (right) assignment is the better one: it is restored exactly, so every output
+    equals that of the search under the first assignment alone, after a second full search has run."""
+    walk, masks = _walk()
+    once, res1 = _fit(walk, masks, leg_assignment_tie=0.0)
+    both, res2 = _fit(walk, masks, leg_assignment_tie=1.0)
+    assert both.leg_assignment_scores == once.leg_assignment_scores
+    assert both.stats['searches'] > once.stats['searches']
+    assert [r.frame_index for r in res2] == [r.frame_index for r in res1]
+    for a, b in zip(res1, res2, strict=True):
+        assert np.array_equal(a.pose, b.pose) and a.rqi == b.rqi and a.knee_scale == b.knee_scale
+    assert _leg_rmse(walk, res2) < 2.0
