@@ -1,39 +1,41 @@
 """Tuning the motion model to the person: leg assignment, key instants and factors, each a queued search.
 
-Left/right. In a lateral silhouette they are not quite ambiguous: the near leg is larger and its foot a few
-pixels lower (perspective, camera above the floor), so a mirrored pose has IoU ~0.75-0.85 with the original.
-``leg_assignment='auto'`` (default) therefore tries both hypotheses at the first key frame and keeps the one
-with the higher mean RQI over the buffered frames (``first_key_frame_phase`` first, kept on a tie); ``'fixed'``
-uses ``first_key_frame_phase``. Offline, where the two scored within ``leg_assignment_tie``, the whole-sequence
-search runs under both and keeps the better tuned model (:meth:`Tuner.whole_search`). The poses of both use the quick key-frame placement (feet extent of the mask).
+Left/right. In a lateral silhouette they are not quite ambiguous: the near leg is larger and its foot a few pixels
+lower (perspective, camera above the floor), so a mirrored pose has IoU ~0.75-0.85 with the original.
+``leg_assignment='auto'`` (default) therefore tries both hypotheses at the first key frame and keeps the one with
+the higher mean RQI over the buffered frames (``first_key_frame_phase`` first, kept on a tie); ``'fixed'`` uses
+``first_key_frame_phase``. Offline, where the two scored within ``leg_assignment_tie``, the whole-sequence search
+runs under both and keeps the better tuned model (:meth:`Tuner.whole_search`). The poses of both use the quick
+key-frame placement (feet extent of the mask).
 
 Key instants (``key_frame_time_range_s`` > 0; off online, on in the offline overrides). Key frames come as whole
-frames (the valley frame), up to half a frame or more from the true double support; with a planted foot a
-phase error moves the whole body. Each key frame's time is shifted to maximise the RQI of the frames within
+frames (the valley frame), up to half a frame or more from the true double support; with a planted foot a phase
+error moves the whole body. Each key frame's time is shifted to maximise the RQI of the frames within
 ``key_frame_time_window`` half periods of it (golden section within +-``key_frame_time_range_s``).
 
 Factors (a posterior, not the RQI alone). Each factor and offset has a prior: a normal distribution about the
-normative value (factor 1, offset 0) whose SD is the inter-subject spread of the CGM2.3 corridors
-(``*_sd`` of :class:`~gait_fitter.config.FitterConfig`). The image likelihood is the RQI: one frame's RQI is worth
-``cell / area`` per nat (:meth:`Tuner.iou_per_nat`: one independent error cell, a square of ``prior_cell_m`` at
-the walker, over the silhouette's area at search resolution), so over n search frames the searches maximise
-``mean RQI - cell/area / n * sum(z^2) / 2``, z = (value - prior mean) / prior SD. A factor the silhouette hardly
-changes (an arm over the torso, the knee near double support) then stays near its prior. Stages, each on the
-same objective: the girth (``tune_width``) by golden section; the knee factor by golden section, or with the hip
-and knee offsets (``tune_leg_offsets``; the closed chain's kappa follows them) by a bounded Nelder-Mead; the
-shoulder factor (``tune_arms``) by golden section, or with the elbow factor (``tune_elbow``) and the shoulder
-offset (``tune_shoulder_offset``) by a bounded Nelder-Mead (``arm_max_evals``). ``factor_confidence``: at each
-stage's optimum the curvature of the objective along each value gives its posterior SD (``Person.factor_sd``, published per frame); the prior SD where the images say
-nothing. In the whole-sequence search (``release='end'``) the measured height is first scaled by RQI within
-+-``height_span`` (``tune_height``: masks lose hair and soles, or gain shadows), then the build is measured
-before the angles (``tune_shape``): torso, arm and leg girths and leg length on the key frames' silhouettes (legs
-apart) with the factors at their prior, on the same posterior; it replaces the single girth there. Then the
-angle factors, the build again (with the trunk lean, ``tune_trunk_lean``) and the factors again, the trunk lean
-now searched with the legs' factors over the whole cycle. Online the factors are refined at every new key frame within +-``refine_span`` of the
-current values, on the bounded window of recent masks (each factor's bracket then narrows to 3x its last
-change, down to ``refine_span_min``); already-released frames are not revisited. Every candidate is scored
-after the per-frame slide (:meth:`gait_fitter.scoring.Scorer.score`). ``prior_only`` (or ``tune_factors``
-False) runs none of these factor searches; ``prior_cell_m`` 0 drops the prior (the RQI alone).
+normative value (factor 1, offset 0) whose SD is the inter-subject spread of the CGM2.3 corridors (``*_sd`` of
+:class:`~gait_fitter.config.FitterConfig`). The image likelihood is the RQI: one frame's RQI is worth ``cell /
+area`` per nat (:meth:`Tuner.iou_per_nat`: one independent error cell, a square of ``prior_cell_m`` at the walker,
+over the silhouette's area at search resolution), so over n search frames the searches maximise ``mean RQI -
+cell/area / n * sum(z^2) / 2``, z = (value - prior mean) / prior SD. A factor the silhouette hardly changes (an arm
+over the torso, the knee near double support) then stays near its prior. Stages, each on the same objective: the
+girth (``tune_width``) by golden section; the knee factor by golden section, or with the hip and knee offsets
+(``tune_leg_offsets``; the closed chain's kappa follows them) by a bounded Nelder-Mead; the shoulder factor
+(``tune_arms``) by golden section, or with the elbow factor (``tune_elbow``) and the shoulder offset
+(``tune_shoulder_offset``) by a bounded Nelder-Mead (``arm_max_evals``). ``factor_confidence``: at each stage's
+optimum the curvature of the objective along each value gives its posterior SD (``Person.factor_sd``, published per
+frame); the prior SD where the images say nothing. In the whole-sequence search (``release='end'``) the measured
+height is first scaled by RQI within +-``height_span`` (``tune_height``: masks lose hair and soles, or gain
+shadows), then the build is measured before the angles (``tune_shape``): torso, arm and leg girths and leg length on
+the key frames' silhouettes (legs apart) with the factors at their prior, on the same posterior; it replaces the
+single girth there. Then the angle factors, the build again (with the trunk lean, ``tune_trunk_lean``) and the
+factors again, the trunk lean now searched with the legs' factors over the whole cycle. Online the factors are
+refined at every new key frame within +-``refine_span`` of the current values, on the bounded window of recent masks
+(each factor's bracket then narrows to 3x its last change, down to ``refine_span_min``); already-released frames are
+not revisited. Every candidate is scored after the per-frame slide (:meth:`gait_fitter.scoring.Scorer.score`).
+``prior_only`` (or ``tune_factors`` False) runs none of these factor searches; ``prior_cell_m`` 0 drops the prior
+(the RQI alone).
 """
 
 from __future__ import annotations
