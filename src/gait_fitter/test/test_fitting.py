@@ -19,7 +19,6 @@ from gait_fitter.fitting import (
     CycleInfo,
     FitInput,
     FitterConfig,
-    FootprintInfo,
     GaitFitter,
     KeyFrameInfo,
     golden_max,
@@ -44,24 +43,11 @@ def _walk(**kw):
     return walk, masks
 
 
-def _footprints(walk):
-    stamps = (walk.times * 1e9).astype(np.int64)
-    out = []
-    for f in walk.footprints:
-        if f.first_frame < 0 or f.last_frame - f.first_frame < 4:
-            continue
-        peak = (f.first_frame + f.last_frame) // 2
-        uv, _ = CAM.project(np.r_[f.xy, 0.0])
-        out.append(FootprintInfo(peak, int(stamps[peak]), (float(uv[0]), float(uv[1])), f.first_frame, f.last_frame,
-                                 (float(f.xy[0]), float(f.xy[1]))))
-    return out
-
-
 def _inputs(walk, masks, *, footprints=True, key_frames=None, lag=LAG, kf_from=0):
     """FitInputs as the key-frame stage would give them online: events confirmed ``lag`` frames later."""
     stamps = (walk.times * 1e9).astype(np.int64)
     kf_idx = walk.key_frame_indices if key_frames is None else key_frames
-    fps = _footprints(walk) if footprints else []
+    fps = walk.footprint_infos(CAM) if footprints else []
     out = []
     for n in range(walk.n_frames):
         kfs = tuple(KeyFrameInfo(int(k), int(stamps[k])) for k in kf_idx if k <= n - lag and n >= kf_from)[-8:]

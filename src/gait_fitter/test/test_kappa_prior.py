@@ -29,21 +29,6 @@ def walk() -> tuple[SyntheticWalk, list[np.ndarray]]:
     return w, [r.render(p) for p in w.poses]
 
 
-def _footprints(w: SyntheticWalk, shift: dict[int, float] | None = None) -> list[FootprintInfo]:
-    """The walk's contacts as footprints; ``shift`` moves the n-th one along the walking direction (m)."""
-    stamps = (w.times * 1e9).astype(np.int64)
-    out = []
-    for f in w.footprints:
-        if f.first_frame < 0 or f.last_frame - f.first_frame < 4:
-            continue
-        xy = np.array(f.xy, float) + np.array([(shift or {}).get(len(out), 0.0), 0.0])
-        uv, _ = CAM.project(np.r_[xy, 0.0])
-        peak = (f.first_frame + f.last_frame) // 2
-        out.append(FootprintInfo(peak, int(stamps[peak]), (float(uv[0]), float(uv[1])), f.first_frame, f.last_frame,
-                                 (float(xy[0]), float(xy[1]))))
-    return out
-
-
 def _fit(w: SyntheticWalk, masks: list[np.ndarray], fps: list[FootprintInfo], **kw: object
          ) -> tuple[GaitFitter, list[FitResult]]:
     stamps = (w.times * 1e9).astype(np.int64)
@@ -64,7 +49,7 @@ def _fit(w: SyntheticWalk, masks: list[np.ndarray], fps: list[FootprintInfo], **
 
 def test_correct_footprints_give_the_true_kappa_with_a_posterior_sd(walk):
     w, masks = walk
-    fitter, res = _fit(w, masks, _footprints(w))
+    fitter, res = _fit(w, masks, w.footprint_infos(CAM))
     kap = np.array([r.kappa for r in res])
     sd = np.array([r.kappa_sd for r in res])
     assert not fitter.placement.step_rejections
@@ -84,7 +69,7 @@ def test_a_grossly_wrong_footprint_does_not_drag_kappa(walk):
     the two steps it makes are rejected for the silhouette's estimate, with a reason, and kappa stays near
     the truth on every frame (pooled with the good steps and the prior but kept, the bad pair moves it ~0.1)."""
     w, masks = walk
-    fitter, res = _fit(w, masks, _footprints(w, shift={2: 0.45}))
+    fitter, res = _fit(w, masks, w.footprint_infos(CAM, shift={2: 0.45}))
     why = fitter.placement.step_rejections
     assert len(why) >= 1, why
     assert all('footprint step' in v for v in why.values())
@@ -99,7 +84,7 @@ def test_a_grossly_wrong_footprint_does_not_drag_kappa(walk):
 def test_the_posterior_sd_shrinks_with_evidence(walk):
     """No footprint: the prior; the first footprints only, then all of them, then more precise ones: smaller."""
     w, masks = walk
-    fps = _footprints(w)
+    fps = w.footprint_infos(CAM)
     f_all, _ = _fit(w, masks, fps)
     f_few, _ = _fit(w, masks, fps[:3])
     sds = [f.placement.kappa_posterior(f.person.knee)[1] for f in (f_few, f_all)]
@@ -120,5 +105,5 @@ def test_the_posterior_sd_shrinks_with_evidence(walk):
 
 def test_prior_only_keeps_kappa_at_one_without_an_sd(walk):
     w, masks = walk
-    _, res = _fit(w, masks, _footprints(w), prior_only=True)
+    _, res = _fit(w, masks, w.footprint_infos(CAM), prior_only=True)
     assert all(r.kappa == 1.0 and math.isnan(r.kappa_sd) for r in res)

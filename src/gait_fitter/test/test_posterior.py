@@ -9,7 +9,7 @@ import pytest
 
 from gait_common.camera import CameraModel
 from gait_fitter.body import BodyShape
-from gait_fitter.fitting import CycleInfo, FitInput, FitterConfig, FootprintInfo, GaitFitter, KeyFrameInfo
+from gait_fitter.fitting import CycleInfo, FitInput, FitterConfig, GaitFitter, KeyFrameInfo
 from gait_fitter.kinematics import forward_kinematics
 from gait_fitter.motion import CURVE_NAMES, MotionModel
 from gait_fitter.optimize import posterior_search
@@ -148,14 +148,7 @@ def _walk(**kw):
 
 def _inputs(walk, masks):
     stamps = (walk.times * 1e9).astype(np.int64)
-    fps = []
-    for f in walk.footprints:
-        if f.first_frame < 0 or f.last_frame - f.first_frame < 4:
-            continue
-        peak = (f.first_frame + f.last_frame) // 2
-        uv, _ = CAM.project(np.r_[f.xy, 0.0])
-        fps.append(FootprintInfo(peak, int(stamps[peak]), (float(uv[0]), float(uv[1])), f.first_frame, f.last_frame,
-                                 (float(f.xy[0]), float(f.xy[1]))))
+    fps = walk.footprint_infos(CAM)
     out = []
     for n in range(walk.n_frames):
         kfs = tuple(KeyFrameInfo(int(k), int(stamps[k])) for k in walk.key_frame_indices if k <= n - LAG)[-8:]

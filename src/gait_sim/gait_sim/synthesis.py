@@ -26,6 +26,7 @@ import numpy as np
 
 from gait_common.camera import CameraModel
 from gait_fitter.body import PART_NAMES, BodyShape
+from gait_fitter.fitdata import FootprintInfo
 from gait_fitter.kinematics import forward_kinematics, place_on_foot, sole_offsets
 from gait_fitter.motion import MotionModel
 from gait_fitter.render import SilhouetteRenderer
@@ -117,6 +118,23 @@ class SyntheticWalk:
         if self.n_frames < 2:
             return 0.0
         return float(abs(self.poses[-1, 0] - self.poses[0, 0]) / (self.times[-1] - self.times[0]))
+
+    def footprint_infos(self, camera: CameraModel, *, min_frames: int = 5,
+                        shift: dict[int, float] | None = None) -> list[FootprintInfo]:
+        """The walk's contacts as the key-frame stage reports footprints: each one inside the walk and static
+        for at least ``min_frames`` frames, its mid-stance frame as the peak, its floor point projected through
+        ``camera``; ``shift`` moves the n-th reported one along x (m)."""
+        stamps = (self.times * 1e9).astype(np.int64)
+        out: list[FootprintInfo] = []
+        for f in self.footprints:
+            if f.first_frame < 0 or f.last_frame - f.first_frame < min_frames - 1:
+                continue
+            xy = np.array(f.xy, float) + np.array([(shift or {}).get(len(out), 0.0), 0.0])
+            uv, _ = camera.project(np.r_[xy, 0.0])
+            peak = (f.first_frame + f.last_frame) // 2
+            out.append(FootprintInfo(peak, int(stamps[peak]), (float(uv[0]), float(uv[1])), f.first_frame,
+                                     f.last_frame, (float(xy[0]), float(xy[1]))))
+        return out
 
 
 def _positive(name: str, v: float) -> float:
