@@ -13,10 +13,11 @@ LEG_ASSIGNMENTS = ('auto', 'fixed')
 CORRECTIONS = ('template', 'none')
 RELEASES = ('immediate', 'next_key_frame', 'end')
 #: Overrides of the offline (whole-sequence) use, e.g. ``gait_bringup process``: every frame held to the end
-#: (at most 300), the factors searched once over all of it, no per-step search budget, key instants refined.
+#: (at most 300), the factors searched once over all of it, no per-step search budget, key instants refined, and
+#: the per-frame phase shift under a prior.
 OFFLINE_OVERRIDES = {'release': 'end', 'search_budget': 0, 'hold_max_frames': 300, 'window_frames': 300,
                      'key_frame_time_range_s': 0.06, 'turn_confirm_steps': 2, 'arm_max_evals': 40,
-                     'search_max_frames': 8}
+                     'search_max_frames': 8, 'phase_shift_sd': 0.02}
 
 
 @dataclass(frozen=True)
@@ -192,6 +193,14 @@ class FitterConfig:
     #: 'template' the shift climbs from the previous frame's by at most ``phase_step`` a frame (3-4 renders).
     phase_search: float = ranged(0.08, 0.0, 0.25)
     phase_step: float = ranged(0.02, 0.0, lo_open=True)
+    #: Prior SD of that shift (cycles): the shift maximises ``RQI - e * (shift / phase_shift_sd)^2 / 2``, ``e`` the
+    #: frame's RQI worth one nat (``prior_cell_m``), so the silhouette moves it only where its evidence is strong;
+    #: 0 = no prior, the RQI alone. 0 live, where the shift also carries the key frames' own timing error (their
+    #: instants are not refined there); the offline overrides give 0.02, the stride-to-stride variation of the
+    #: timing left once the key instants are refined (a stride-time CV of about 2 % in healthy adults).
+    #: Measured on the mocap renders: unbounded offline, the shift follows silhouette noise (+-0.01-0.02 cycles
+    #: frame to frame, zero mean) and costs the legs' angles; live, a prior costs them.
+    phase_shift_sd: float = ranged(0.0, 0.0)
     #: A walker turning back: ``turn_confirm_steps`` steps (footprint to footprint) each longer than this against
     #: the direction of the step before them end the pass; the fitter releases what it holds from before the turn, forgets the key
     #: frames and footprints (the body and the factors stay) and starts a new pass at the turn (0 = never).

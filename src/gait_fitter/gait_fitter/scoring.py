@@ -65,6 +65,17 @@ class Scorer:
         if self._factor is None and fr.valid and (c.rqi_downsample or not fr.partial):
             self._factor = c.rqi_downsample or max(2, round(fr.silhouette.roi[3] / c.rqi_person_px))
 
+    def iou_per_nat(self, fr: Frame) -> float:
+        """How much of the frame's search RQI is one nat of evidence: one independent error cell (a square of side
+        ``prior_cell_m`` at the walker) over the silhouette's area, at search resolution (0 with ``prior_cell_m``
+        0: no prior)."""
+        c = self.config
+        if c.prior_cell_m <= 0:
+            return 0.0
+        small = fr.silhouette.small(self.rqi_factor)
+        px_per_m = small.crop.shape[0] / max(0.5, self.person.height_m)
+        return float((c.prior_cell_m * px_per_m) ** 2 / max(1, small.area))
+
     @property
     def cam(self) -> CameraModel:
         """The camera (``RuntimeError`` before there is one: set, or the default of the first mask's size)."""
@@ -265,19 +276,21 @@ class Correction:
         d = 0.0
         if rp > 0:
             h = c.phase_step
+            # the shift's prior, 0 +- phase_shift_sd, in RQI units (one nat = iou_per_nat of this frame)
+            w = 0.5 * self.scorer.iou_per_nat(fr) / c.phase_shift_sd ** 2 if c.phase_shift_sd > 0 else 0.0
             d0 = min(rp, max(-rp, self.phase_shift))
             pts = [min(rp, max(-rp, d0 + k * h)) for k in (-1, 0, 1)]
             res = [aligned(x) for x in pts]
-            qs = [v[0] for v in res]
+            qs = [v[0] - w * x * x for v, x in zip(res, pts, strict=True)]
             best = int(np.argmax(qs))
             den = qs[0] - 2 * qs[1] + qs[2]
             d = pts[best]
-            cand = res[best]
+            cand, q_best = res[best], qs[best]
             if best == 1 and den < 0:
                 x = d0 + h * 0.5 * (qs[0] - qs[2]) / den
                 if abs(x - d0) > 1e-4:
                     v = aligned(x)
-                    if v[0] > cand[0]:
+                    if v[0] - w * x * x > q_best:
                         d, cand = x, v
             self.phase_shift = d
         else:

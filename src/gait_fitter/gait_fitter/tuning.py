@@ -340,17 +340,8 @@ class Tuner:
         }
 
     def iou_per_nat(self, frames: list[Frame]) -> float:
-        """How much of one frame's RQI is one nat of evidence: one independent error cell (a square of side
-        ``prior_cell_m`` at the walker) over the silhouette's area, at search resolution (mean over ``frames``;
-        0 with ``prior_cell_m`` 0: no prior)."""
-        c, f = self.config, self.scorer.rqi_factor
-        if c.prior_cell_m <= 0:
-            return 0.0
-        vals = []
-        for fr in frames:
-            small = fr.silhouette.small(f)
-            px_per_m = small.crop.shape[0] / max(0.5, self.person.height_m)
-            vals.append((c.prior_cell_m * px_per_m) ** 2 / max(1, small.area))
+        """How much of one frame's RQI is one nat of evidence (:meth:`Scorer.iou_per_nat`), mean over ``frames``."""
+        vals = [self.scorer.iou_per_nat(fr) for fr in frames]
         return float(np.mean(vals)) if vals else 0.0
 
     def _posterior_search(self, frames: list[tuple[Frame, Timing]], spans: dict[str, float] | None, *,

@@ -425,6 +425,29 @@ def test_template_alignment_recovers_a_known_slide(slide_m):
     assert _scorer(walk, correction='none').score(fr, pose) == pytest.approx(scorer.rqi(fr, pose))
 
 
+def _phase_offsets(results) -> np.ndarray:
+    return np.array([float(r.detail.split('phase_offset=')[1].split()[0]) for r in results
+                     if r.fitted and 'phase_offset=' in r.detail])
+
+
+def test_the_phase_shift_prior_holds_the_shift_unless_the_silhouette_insists():
+    """Every silhouette is drawn 0.04 cycles ahead of the key frames' timing (a known lead). With no prior
+    (``phase_shift_sd`` 0) the per-frame correction follows the silhouette; with a tight one it stays near 0, and
+    the offline default's stride-variation prior is in between."""
+    walk, _ = _walk()
+    ahead, masks = _walk(start_phase=float(walk.phases[0]) + 0.04)
+    inputs = _inputs(walk, masks)
+    means = {}
+    for sd in (0.0, 0.02, 0.002):
+        res = _run(GaitFitter(_config(walk, phase_shift_sd=sd), camera=CAM), inputs)
+        off = _phase_offsets(res)
+        assert off.size >= 30
+        means[sd] = float(np.mean(off[10:]))
+    assert means[0.0] == pytest.approx(0.04, abs=0.015)
+    assert abs(means[0.002]) < 0.01
+    assert abs(means[0.002]) < abs(means[0.02]) < abs(means[0.0]) + 1e-9
+
+
 def test_template_alignment_slides_a_cut_person_out_of_the_image():
     """A walker half out of the image: the model pixels outside it do not count, so the best slide puts the
     model where the person is (partly outside), not wholly inside the image."""
