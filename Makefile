@@ -10,10 +10,11 @@ BUILD_STAMP := install/.gait-built
 SRC_FILES := $(shell find src -type f -not -path '*/__pycache__/*' -not -name '*.pyc' 2>/dev/null)
 RUN := tools/in_env
 
-.PHONY: help setup demo test lint bench bench-keyframes soak bag clean distclean
+.PHONY: help setup demo demo-hosts test lint bench bench-keyframes soak bag clean distclean
 
 help:
 	@echo "make demo   - replay bags/default through the three nodes over DDS; outputs in out/demo/"
+	@echo "make demo-hosts - the same with every node, the player and the recorder in a network namespace of its own"
 	@echo "make test   - make lint, then the whole test suite (pytest)"
 	@echo "make setup  - create .venv with pinned ROS 2 Jazzy wheels and colcon-build the workspace"
 	@echo "make lint   - ruff and mypy (strict on the algorithm modules)"
@@ -39,6 +40,9 @@ $(BUILD_STAMP): $(DEPS_STAMP) $(SRC_FILES)
 
 demo: setup
 	$(RUN) ros2 run gait_bringup demo
+
+demo-hosts: setup
+	$(RUN) ros2 run gait_bringup demo_hosts
 
 test: lint
 	$(RUN) python -m pytest

@@ -30,5 +30,6 @@ setup(
         'record = gait_bringup.record:main',
         'import = gait_bringup.import_footage:main',
         'demo = gait_bringup.demo:main',
+        'demo_hosts = gait_bringup.demo_hosts:main',
     ]},
 )
