@@ -1,4 +1,8 @@
-"""`ros2 run gait_bringup process IN_BAG -o OUT_BAG`: the whole chain offline, deterministic, no DDS."""
+"""`ros2 run gait_bringup process IN_BAG -o OUT_BAG`: the whole chain offline, deterministic, no DDS.
+
+Several bags, or a folder of bags: ``process BAG_OR_FOLDER... -o OUT_DIR [--jobs N]`` writes each bag's output
+to ``OUT_DIR/NAME`` (and its log to ``OUT_DIR/NAME.log``), one child process per bag, N at a time; a bag that
+fails does not stop the others (:mod:`gait_bringup.batch`)."""
 
 from __future__ import annotations
 
@@ -23,8 +27,9 @@ from gait_fitter.fitting import OFFLINE_OVERRIDES
 class Progress:
     """A one-line progress bar on stderr (only when it is a terminal, or when forced)."""
 
-    def __init__(self, total: int | None, *, enabled: bool) -> None:
-        self.total, self.enabled, self.n, self._last = total, enabled, 0, 0.0
+    def __init__(self, total: int | None, *, enabled: bool, unit: str = 'frames') -> None:
+        self.total, self.enabled, self.n, self._last, self.unit = total, enabled, 0, 0.0, unit
+        self.note = ''
 
     def update(self, n: int = 1) -> None:
         self.n += n
@@ -37,9 +42,9 @@ class Progress:
         if self.total:
             frac = min(1.0, self.n / self.total)
             bar = '#' * int(30 * frac)
-            sys.stderr.write(f'\rprocess [{bar:<30}] {self.n}/{self.total} frames')
+            sys.stderr.write(f'\rprocess [{bar:<30}] {self.n}/{self.total} {self.unit}{self.note}')
         else:
-            sys.stderr.write(f'\rprocess {self.n} frames')
+            sys.stderr.write(f'\rprocess {self.n} {self.unit}{self.note}')
         sys.stderr.flush()
 
     def close(self) -> None:
@@ -164,10 +169,69 @@ def process_bag(in_bag, out_bag, *, params=None, image_topic=names.TOPIC_IMAGE, 
     return summary, report
 
 
+def _is_single_bag(path: str) -> bool:
+    """True unless ``path`` is a folder of bags (a directory without ``metadata.yaml`` that holds bags)."""
+    from gait_bringup.batch import is_bag
+
+    p = Path(path)
+    return not p.is_dir() or is_bag(p) or not any(is_bag(q) for q in p.iterdir())
+
+
+def _batch(args, inputs: list[str]) -> int:
+    """Several bags (or folders of bags): one child ``process`` per bag, ``--jobs`` at a time."""
+    from gait_bringup.batch import expand_inputs, run_batch
+
+    out = Path(args.output)
+    if out.exists() and not out.is_dir():
+        print(f'process: error: with several bags -o must be a folder; {out} is a file', file=sys.stderr)
+        return 2
+    try:
+        bags = expand_inputs(inputs)
+    except BagError as err:
+        print(f'process: error: {err}', file=sys.stderr)
+        return 2
+    child = ['--image-topic', args.image_topic, '--mask-topic', args.mask_topic,
+             '--camera-info-topic', args.camera_info_topic]
+    child += ['--params', str(Path(args.params).resolve())] if args.params else []
+    child += [flag for flag, on in (('--overwrite', args.overwrite), ('--online', args.online),
+                                    ('--prior-only', args.prior_only)) if on]
+    bar = Progress(len(bags), enabled=not args.no_progress and sys.stderr.isatty(), unit='bags')
+    failed: list[str] = []
+
+    def done(run, n_done: int, total: int) -> None:
+        if not run.ok:
+            failed.append(run.bag.name)
+        bar.note = f', {len(failed)} failed' if failed else ''
+        bar.update()
+
+    print(f'process: {len(bags)} bags -> {out}/, {args.jobs} at a time', file=sys.stderr)
+    try:
+        runs = run_batch(bags, out, child, jobs=args.jobs, on_done=done)
+    except KeyboardInterrupt:
+        bar.close()
+        print(f'process: interrupted; the bags finished so far are in {out}', file=sys.stderr)
+        return 130
+    bar.close()
+    for r in runs:
+        frames = f'{r.frames} frames' if r.frames is not None else 'frames unknown'
+        if r.ok:
+            print(f'ok      {r.bag}  ->  {r.output}  ({frames}, {r.wall_s:.1f} s)')
+        else:
+            print(f'FAILED  {r.bag}  (exit {r.returncode}): {r.error}  [log: {r.log}]')
+    n_ok = sum(r.ok for r in runs)
+    print(f'process: {n_ok} of {len(runs)} bags processed' + (f', {len(runs) - n_ok} failed' if n_ok < len(runs) else ''))
+    return 0 if n_ok == len(runs) else 1
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog='process', description=__doc__)
-    ap.add_argument('in_bag', help='input: a rosbag2 directory (MCAP) or a bare .mcap file')
-    ap.add_argument('-o', '--output', required=True, help='output rosbag2 directory (MCAP)')
+    ap.add_argument('in_bag', nargs='+',
+                    help='input: a rosbag2 directory (MCAP) or a bare .mcap file; several of them, or a folder of '
+                         'them, are processed one child process per bag into the -o folder')
+    ap.add_argument('-o', '--output', required=True,
+                    help='output rosbag2 directory (MCAP); with several bags, the folder that gets one per bag')
+    ap.add_argument('-j', '--jobs', type=int, default=1,
+                    help='with several bags: how many to process at once, each in its own process (default 1)')
     ap.add_argument('--params', help='ROS 2 parameters YAML (default: gait_bringup config/gait.yaml)')
     ap.add_argument('--overwrite', action='store_true', help='replace the output if it exists')
     ap.add_argument('--image-topic', default=names.TOPIC_IMAGE)
@@ -182,9 +246,15 @@ def main(argv=None) -> int:
                          'shoulder offset 0; placement, timing and height still estimated): the untuned reference '
                          'of the same run')
     args = ap.parse_args(argv)
+    if args.jobs < 1:
+        print(f'process: error: --jobs must be >= 1, got {args.jobs}', file=sys.stderr)
+        return 2
+    if len(args.in_bag) > 1 or not _is_single_bag(args.in_bag[0]):
+        return _batch(args, args.in_bag)
+    in_bag = args.in_bag[0]
     try:
         summary, report = process_bag(
-            args.in_bag, args.output, params=load_params(args.params), image_topic=args.image_topic,
+            in_bag, args.output, params=load_params(args.params), image_topic=args.image_topic,
             mask_topic=args.mask_topic, info_topic=args.camera_info_topic, overwrite=args.overwrite,
             progress=not args.no_progress and sys.stderr.isatty(), online=args.online,
             prior_only=args.prior_only)
