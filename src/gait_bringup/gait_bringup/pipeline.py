@@ -186,6 +186,12 @@ class Pipeline:
 
         return String(data=self.fitter.robot_description())
 
+    def fitter_renders(self) -> tuple[int, int, int]:
+        """``(all renders, renders of the fitted frames themselves, frames fitted)`` of the fitter since its last
+        reset (key-frame mode; the difference of the first two is what the key-frame searches cost)."""
+        st = self.fitter.fitter.stats
+        return st['renders'], st['frame_renders'], st['frames_fitted']
+
     def finish(self) -> list[tuple[str, object]]:
         """End of input: release everything still waiting, stage by stage."""
         t0 = time.process_time()

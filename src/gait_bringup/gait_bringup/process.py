@@ -166,6 +166,7 @@ def process_bag(in_bag, out_bag, *, params=None, image_topic=names.TOPIC_IMAGE, 
     bar.close()
     summary.wall_s = time.perf_counter() - t0
     summary.stage_cpu_s = pipeline.times
+    summary.fitter_renders = pipeline.fitter_renders()
     return summary, report
 
 
@@ -273,6 +274,10 @@ def main(argv=None) -> int:
     if (t := summary.stage_cpu_s) is not None:  # process_bag always measures them
         print(f'CPU per frame:    tracker {1000 * t.tracker / n:.2f} ms, keyframes {1000 * t.keyframes / n:.2f} ms, '
               f'fitter {1000 * t.fitter / n:.2f} ms')
+    if summary.fitter_renders is not None:
+        total, own, fitted = summary.fitter_renders
+        print(f'fitter renders:   {own / max(fitted, 1):.2f} a fitted frame (correction and output mask, {fitted} '
+              f'frames); key-frame searches {total - own} in all, {(total - own) / n:.2f} a frame')
     print(f'input:            {report.summary()}')
     for k, v in report.skipped_unknown_type.items():
         print(f'skipped:          {v} messages on {k} (not CDR or no schema)')

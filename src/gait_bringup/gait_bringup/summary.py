@@ -30,6 +30,8 @@ class RunSummary:
     interrupted: bool = False
     #: CPU time of each stage (s) when they ran in this process (`process`); None when they ran elsewhere.
     stage_cpu_s: StageTimes | None = None
+    #: The fitter's renders (all, of the fitted frames, frames fitted) when it ran in this process; else None.
+    fitter_renders: tuple[int, int, int] | None = None
 
     def add(self, topic: str, msg) -> None:
         topic = topic.lstrip('/')

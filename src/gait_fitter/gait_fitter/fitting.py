@@ -70,9 +70,11 @@ from gait_fitter.tuning import Tuner
 #: FitResult field of each factor's posterior SD -> its name in ``Person.factor_sd``.
 _SD_FIELDS = {'knee_scale_sd': 'knee', 'shoulder_scale_sd': 'shoulder', 'elbow_scale_sd': 'elbow'} | {
     f'{n}_sd': n for n in ('shoulder_offset', 'hip_offset', 'knee_offset', 'trunk_lean')}
-#: Counters of ``GaitFitter.stats``: RQI evaluations of each search, searches run, renders.
+#: Counters of ``GaitFitter.stats``: RQI evaluations of each search, searches run, renders (all of them), and of
+#: those the ones of the fitted frames themselves (``frame_renders``: the correction and the output mask; the rest
+#: are the key-frame searches) over ``frames_fitted`` frames.
 STAT_KEYS = ('knee_evals', 'arm_evals', 'kappa_evals', 'searches', 'per_frame_evals', 'time_evals', 'width_evals',
-             'height_evals', 'position_evals', 'assignment_evals', 'renders')
+             'height_evals', 'position_evals', 'assignment_evals', 'renders', 'frame_renders', 'frames_fitted')
 
 
 class GaitFitter:
@@ -305,8 +307,11 @@ class GaitFitter:
             t2 = tl.timing(stamp, pl.heading())
             return (t2, *pl.pose_at(t2, fr, p.knee, p.shoulder, p.elbow))
 
+        n0 = self.stats['renders']
         pose, tm, kappa, detail = self.correction.apply(fr, tm, pose, kappa, tl.half_period * 1e9 * 2.0, retime)
         model = self.scorer.render(pose)
+        self.stats['frame_renders'] += self.stats['renders'] - n0
+        self.stats['frames_fitted'] += 1
         sd = {k: p.factor_sd.get(n, math.nan) for k, n in _SD_FIELDS.items()} | {'kappa_sd': pl.kappa_sd_at(tm, p.knee)}
         return FitResult(fr.index, fr.stamp, True, 'none', detail, tm.timing, pose, model, self.scorer.full_rqi(fr, model),
                          tm.phase_abs % 1.0, kappa, p.knee, p.shoulder, p.elbow, tm.prev, tm.next, p.height_m,

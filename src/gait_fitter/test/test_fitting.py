@@ -448,6 +448,22 @@ def test_the_phase_shift_prior_holds_the_shift_unless_the_silhouette_insists():
     assert abs(means[0.002]) < abs(means[0.02]) < abs(means[0.0]) + 1e-9
 
 
+@pytest.mark.parametrize(('correction', 'phase_search', 'per_frame'), [
+    ('none', 0.0, (1, 1)), ('template', 0.0, (2, 2)), ('template', 0.08, (4, 5))])
+def test_the_renders_of_each_fitted_frame_are_counted_apart_from_the_searches(correction, phase_search, per_frame):
+    """A fitted frame costs its output mask, plus one alignment per phase tried: 1 with no correction, 2 with the
+    slide alone, 4-5 with the phase climb (three phases and at most one refinement); the key-frame searches'
+    renders are the rest of ``renders``."""
+    walk, masks = _walk()
+    f = GaitFitter(_config(walk, correction=correction, phase_search=phase_search), camera=CAM)
+    res = _run(f, _inputs(walk, masks))
+    n = sum(r.fitted for r in res)
+    assert f.stats['frames_fitted'] == n > 30
+    lo, hi = per_frame
+    assert lo * n <= f.stats['frame_renders'] <= hi * n
+    assert f.stats['renders'] - f.stats['frame_renders'] > 0  # the key-frame searches
+
+
 def test_template_alignment_slides_a_cut_person_out_of_the_image():
     """A walker half out of the image: the model pixels outside it do not count, so the best slide puts the
     model where the person is (partly outside), not wholly inside the image."""
