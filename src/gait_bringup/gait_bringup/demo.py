@@ -39,11 +39,19 @@ def main(argv=None) -> int:
         return 2
     for line in res.summary.lines():
         print(line)
-    if res.latencies_s:
-        lat = sorted(res.latencies_s)
+    def p50_p95(values: list[float]) -> str:
+        lat = sorted(values)
         p95 = lat[min(len(lat) - 1, int(0.95 * len(lat)))]
-        print(f'latency:          image published -> JointState received: p50 '
-              f'{1000 * statistics.median(lat):.1f} ms, p95 {1000 * p95:.1f} ms')
+        return f'p50 {1000 * statistics.median(lat):.1f} ms, p95 {1000 * p95:.1f} ms'
+
+    if res.first_output_s is not None:
+        print(f'first output:     {res.first_output_s:.2f} s after the first image (the wait for the first key '
+              'frame and its searches)')
+    if res.steady_latencies_s:
+        print(f'latency:          image published -> JointState received, after the first output: '
+              f'{p50_p95(res.steady_latencies_s)} ({len(res.steady_latencies_s)} frames)')
+    if res.latencies_s:
+        print(f'                  all fitted frames, the held ones included: {p50_p95(res.latencies_s)}')
     print(f'outputs:          {args.output} (MCAP), node logs in {args.output}.logs/')
     bad = {k: v for k, v in res.returncodes.items() if v not in (0, -2, 130)}
     if bad:

@@ -54,9 +54,14 @@ class LiveResult:
     summary: RunSummary
     published: dict[str, int]
     received: dict[str, int]
+    #: Image published -> its JointState received, every fitted frame (s).
     latencies_s: list[float] = field(default_factory=list)
     logs: dict[str, str] = field(default_factory=dict)
     returncodes: dict[str, int] = field(default_factory=dict)
+    #: The wait for the first key frame: first image published -> first JointState received (s; None if none).
+    first_output_s: float | None = None
+    #: The latencies of the frames published after the first JointState arrived: the steady state (s).
+    steady_latencies_s: list[float] = field(default_factory=list)
 
 
 class NodeProcesses:
@@ -129,6 +134,8 @@ def run_live(bag, out_bag, *, params_file=None, rate: float = 1.0, domain_id: in
     summary = RunSummary()
     published_stamps: dict[int, float] = {}
     latencies: list[float] = []
+    steady: list[float] = []
+    first_js: dict[str, float | None] = {'t': None}
     lock = threading.Lock()
     cycle_raw: dict[str, bytes] = {}
     try:
@@ -154,8 +161,14 @@ def run_live(bag, out_bag, *, params_file=None, rate: float = 1.0, domain_id: in
                 with lock:
                     summary.joint_states += 1
                     sent = published_stamps.get(stamp)
+                    now = time.monotonic()
+                    t_first = first_js['t']
+                    if t_first is None:
+                        t_first = first_js['t'] = now
                     if sent is not None:
-                        latencies.append(time.monotonic() - sent)
+                        latencies.append(now - sent)
+                        if sent > t_first:
+                            steady.append(now - sent)
             elif topic == '/' + names.TOPIC_CYCLE:
                 with lock:
                     cycle_raw['last'] = raw
@@ -241,4 +254,6 @@ def run_live(bag, out_bag, *, params_file=None, rate: float = 1.0, domain_id: in
         codes = procs.stop()
         rclpy.try_shutdown(context=context)
     logs = {name: (log_dir / f'{name}.log').read_text(errors='replace') for name in procs.procs}
-    return LiveResult(summary, published, received, latencies, logs, codes)
+    first_out = first_js['t'] - min(published_stamps.values()) \
+        if first_js['t'] is not None and published_stamps else None
+    return LiveResult(summary, published, received, latencies, logs, codes, first_out, steady)
