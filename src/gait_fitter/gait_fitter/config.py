@@ -166,8 +166,12 @@ class FitterConfig:
     #: hip tuning from the footprints' closed chain or the silhouette); placement, timing and height are still
     #: estimated. The untuned reference of a tuned fit (``process --prior-only``).
     prior_only: bool = False
-    #: Refine the factors at every new key frame (False: only at the first key frame).
-    refine_online: bool = True
+    #: Live, refine the factors at every new key frame (False: they are searched at the first key frame only).
+    #: Off by default: measured on the mocap renders, CASIA-B and the DeepMimic capsule walks (``process
+    #: --online``), the refinements changed no angle and no IoU on seven of nine walks and made two worse
+    #: (DeepMimic: hip+knee 5.3 and 10.3 deg against 4.9 and 8.6 without), for a quarter to a third more search
+    #: renders a frame (the bundled bag: 10.7 against 8.1). Offline the factors are searched once anyway.
+    refine_online: bool = False
     #: Use every n-th eligible buffered frame in the factor search.
     search_subsample: int = ranged(2, 1)
     #: At most this many frames in the factor search: the most recent ones live (6: each online refinement
