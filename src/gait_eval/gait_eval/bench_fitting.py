@@ -65,14 +65,16 @@ from gait_eval.paths import data_root, workspace_root
 
 ROOT = workspace_root()
 #: Rows in report order, and their labels.
-ROWS = ('prior_true', 'prior_contact', 'bound', 'prior', 'offline', 'live', 'per_frame')
+ROWS = ('prior_true', 'prior_contact', 'bound', 'prior', 'prior_live', 'offline', 'live', 'per_frame')
 LABELS = {'prior_true': 'prior, true phase', 'prior_contact': 'prior, true contacts',
-          'bound': 'bound: best scale + offset', 'prior': 'prior, own phase', 'offline': 'tuned offline',
+          'bound': 'bound: best scale + offset', 'prior': 'prior, own phase', 'prior_live': 'prior, own phase, live',
+          'offline': 'tuned offline',
           'live': 'tuned live', 'per_frame': 'per-frame'}
 #: The rows computed from the truth alone (no ``process`` run): joint angles only.
 TRUTH_ROWS = ('prior_true', 'prior_contact', 'bound')
 #: The ``process`` rows: keyword arguments of process_bag (``mode`` goes into the fitter's parameters).
-PROCESS_ROWS: dict[str, dict[str, Any]] = {'prior': {'prior_only': True}, 'offline': {}, 'live': {'online': True},
+PROCESS_ROWS: dict[str, dict[str, Any]] = {'prior': {'prior_only': True}, 'prior_live': {'prior_only': True, 'online': True},
+                                           'offline': {}, 'live': {'online': True},
                                            'per_frame': {'mode': 'per_frame'}}
 #: Targets on the mocap_renders sequences (deg, IoU, F1).
 TARGETS = {'no_worse_deg': 0.2, 'hip_knee_mean': 5.0, 'hip_knee_each': 7.0, 'shoulder_elbow_mean': 8.0,
@@ -337,7 +339,7 @@ def run_all(seqs: list[Sequence], *, rows: tuple[str, ...], work: Path, jobs: in
     by_name = {s.name: s for s in seqs}
     proc_rows = [r for r in rows if r in PROCESS_ROWS]
     # Costliest first, so the two workers end together.
-    order = sorted(proc_rows, key=lambda r: ('per_frame', 'live', 'offline', 'prior').index(r))
+    order = sorted(proc_rows, key=lambda r: ('per_frame', 'live', 'offline', 'prior_live', 'prior').index(r))
     ctx = get_context('spawn')
     with ProcessPoolExecutor(max_workers=max(1, jobs), mp_context=ctx) as pool:
         pending: dict[Future[tuple[str, dict] | tuple[str, str, dict]], tuple[str, str]] = {
@@ -436,16 +438,19 @@ def verdicts(results: dict, mocap: list[str], dev: list[str]) -> list[tuple[str,
 
     means = group_means(results, mocap, ROWS)
     for tuned in ('offline', 'live'):
-        if tuned not in means or 'prior' not in means:
+        # each tuned row against the prior run the same way (live against live), where the run has it
+        ref = 'prior_live' if tuned == 'live' and 'prior_live' in means else 'prior'
+        if tuned not in means or ref not in means:
             continue
         for g, label in (('hip_knee', 'hip+knee'), ('shoulder_elbow', 'shoulder+elbow')):
-            diffs = [(n, val(n, tuned, g) - val(n, 'prior', g)) for n in mocap
-                     if math.isfinite(val(n, tuned, g) - val(n, 'prior', g))]
+            diffs = [(n, val(n, tuned, g) - val(n, ref, g)) for n in mocap
+                     if math.isfinite(val(n, tuned, g) - val(n, ref, g))]
             worst = max(diffs, key=lambda d: d[1]) if diffs else None
             bad = [n for n, d in diffs if d > T['no_worse_deg']]
-            mt, mp = means[tuned][g], means['prior'][g]
+            mt, mp = means[tuned][g], means[ref][g]
             ok = not bad and mt < mp
-            out.append((f'{LABELS[tuned]} never worse than the prior with its own phase by > {T["no_worse_deg"]} deg, '
+            ref_text = 'the prior with its own phase' + (', live' if ref == 'prior_live' else '')
+            out.append((f'{LABELS[tuned]} never worse than {ref_text} by > {T["no_worse_deg"]} deg, '
                         f'{label}, and better on the mean',
                         f'mean {_f(mt)} vs {_f(mp)}; worst {worst[0]} {worst[1]:+.1f}' if worst else 'n/a',
                         'holds' if ok else 'misses (' + (f'worse on {", ".join(bad)}' if bad else 'not better on the mean')
@@ -793,6 +798,8 @@ def write_markdown(path: Path, results: dict, seqs: list[Sequence], *, rows: tup
           'fitter could reach; the factors column gives the fitted shift (cycles), scales and offsets;',
           '- **prior, own phase**: `process --prior-only` (kappa, knee, shoulder, elbow and width factors 1, shoulder '
           'offset 0; the fitter\'s own key frames, phase, placement and height);',
+          '- **prior, own phase, live**: `process --prior-only --online`, the same held at the prior as the live node '
+          'fits (the reference of the tuned live row);',
           '- **tuned offline**: `process` (the defaults: the whole sequence, factors searched once);',
           '- **tuned live**: `process --online` (each frame as the live node fits it);',
           '- **per-frame**: `process --params` with the fitter\'s `mode: per_frame` (a pose search at every frame, '

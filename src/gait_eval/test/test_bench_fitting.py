@@ -21,6 +21,16 @@ def _verdict(results, start, mocap=None, dev=()):
     return next(v for t, _, v in vs if t.startswith(start))
 
 
+def test_the_live_row_is_held_against_the_live_prior_where_the_run_has_it():
+    res = _results(a={'prior': (5.0, 9.0), 'prior_live': (7.0, 9.0), 'offline': (4.9, 8.0), 'live': (6.5, 8.0)},
+                   b={'prior': (5.0, 9.0), 'prior_live': (7.0, 9.0), 'offline': (4.9, 8.0), 'live': (6.5, 8.0)})
+    # live 6.5 is 1.5 worse than the offline prior but better than the live one
+    assert _verdict(res, 'tuned live never worse than the prior with its own phase, live by > 0.2 deg, hip+knee') \
+        == 'holds'
+    assert _verdict(res, 'tuned offline never worse than the prior with its own phase by > 0.2 deg, hip+knee') \
+        == 'holds'
+
+
 def test_tuned_against_the_prior_within_the_tolerance():
     res = _results(a={'prior': (6.0, 9.0), 'offline': (6.15, 8.0), 'live': (6.3, 8.0)},
                    b={'prior': (6.0, 9.0), 'offline': (5.0, 8.5), 'live': (5.0, 8.5)})
