@@ -26,3 +26,14 @@ def test_the_chain_across_five_network_namespaces_gives_the_one_host_joint_state
     assert sent['player'] > 10.0 and sent['tracker'] > 0.1 and sent['fitter'] > 0.1, text
     addresses = re.findall(r'demo-hosts: (\w+)\s+at (10\.77\.0\.\d+)', text)
     assert len({a for _, a in addresses}) == len(ROLES), text
+
+
+def test_an_output_that_is_not_a_bag_is_refused_and_kept(tmp_path, capsys):
+    from gait_bringup.demo_hosts import main
+
+    keep = tmp_path / 'notes'
+    keep.mkdir()
+    (keep / 'a.txt').write_text('mine')
+    assert main(['-o', str(keep)]) == 2
+    assert (keep / 'a.txt').read_text() == 'mine'
+    assert 'is not a rosbag2 directory' in capsys.readouterr().err

@@ -346,6 +346,11 @@ def main(argv=None) -> int:
     if not Path(args.bag).exists():
         print(f'demo_hosts: error: no bag at {args.bag} (regenerate it with `make bag`)', file=sys.stderr)
         return 2
+    out = Path(args.output)
+    if out.exists() and not (out / 'metadata.yaml').is_file():
+        print(f'demo_hosts: error: {out} exists and is not a rosbag2 directory; it is replaced by the recording, '
+              'so give another -o', file=sys.stderr)
+        return 2
     reason = unsupported_reason()
     if reason:
         print(f'demo_hosts: cannot run here: {reason}', file=sys.stderr)
