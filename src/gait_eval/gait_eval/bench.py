@@ -466,7 +466,8 @@ def _worker(spec_path: str) -> int:
            'stage_cpu_s': {'tracker': t.tracker, 'keyframes': t.keyframes, 'fitter': t.fitter},
            'cpu_total_s': cpu, 'rss_before_mb': rss0,
            'peak_rss_mb': _vm_hwm_mb(),
-           'read_report': report.summary(), 'truncated': report.truncated}
+           'read_report': report.summary(), 'truncated': report.truncated,
+           'fitter_renders': list(summary.fitter_renders) if summary.fitter_renders is not None else None}
     Path(spec['result']).write_text(json.dumps(res))
     return 0
 
@@ -1355,19 +1356,24 @@ def offline_section(plan, inputs, offline, analyses) -> list[str]:
             continue
         inp = inputs[o['input']]
         if 'error' in o:
-            rows.append([inp.title, f'{inp.width}x{inp.height}', inp.frames, 'failed: ' + o['error'][-120:]] + [''] * 9)
+            rows.append([inp.title, f'{inp.width}x{inp.height}', inp.frames, 'failed: ' + o['error'][-120:]] + [''] * 10)
             continue
         m = o['ms_per_frame']
         seg = f1(inp.segmenter_cpu_ms, 2) if inp.segmenter_cpu_ms is not None else '-'
+        fr = o.get('fitter_renders')
+        renders = (f'{fr[1] / max(fr[2], 1):.2f} / {(fr[0] - fr[1]) / max(o["frames_in"], 1):.1f}' if fr else '-')
         rows.append([inp.title, f'{inp.width}x{inp.height}', o['frames_in'], f1(o['fps'], 2), f1(o['wall_s'], 1),
                      f1(m['tracker'], 2), f1(m['keyframes'], 2), f1(m['fitter'], 1), seg, f1(m['other'], 1),
-                     f1(o['cpu_ms_per_frame'], 1), f'{o["rss_before_mb"]:.0f} / {o["peak_rss_mb"]:.0f}',
+                     f1(o['cpu_ms_per_frame'], 1), renders, f'{o["rss_before_mb"]:.0f} / {o["peak_rss_mb"]:.0f}',
                      f'{o["joint_states"]} / {f1(o["mean_rqi"], 3)}'])
     L += table(['input', 'size', 'frames', 'fps', 'wall s', 'tracker ms/f', 'keyframes ms/f', 'fitter ms/f',
-                'segmenter ms/f', 'other ms/f', 'total CPU ms/f', 'RSS before / peak MiB', 'JointStates / mean RQI'],
+                'segmenter ms/f', 'other ms/f', 'total CPU ms/f', 'fitter renders: a fitted frame / searches a frame',
+                'RSS before / peak MiB', 'JointStates / mean RQI'],
                rows)
     L += ['ms/f = CPU milliseconds per input frame. The segmenter runs at import (CASIA only: DAVIS has hand '
-          'masks, the synthetic bags exact ones) and is not included in the total.', '']
+          'masks, the synthetic bags exact ones) and is not included in the total. Fitter renders: those of each '
+          'fitted frame (its placement on the silhouette and its output mask), and those of the key-frame searches '
+          'spread over the input frames (`process` prints both).', '']
     # length
     base = offline.get('bundled:keyframe')
     rows = []
