@@ -127,7 +127,7 @@ def link_bytes(index: int) -> tuple[int, int]:
     return int(st['rx']['bytes']), int(st['tx']['bytes'])  # the bridge side receives what the host sends
 
 
-def _stop(procs: dict[str, subprocess.Popen], sig: int = signal.SIGINT, timeout: float = 15.0) -> dict[str, int]:
+def _stop(procs: dict[str, subprocess.Popen], sig: int = signal.SIGINT, timeout: float = 30.0) -> dict[str, int]:
     for p in procs.values():
         if p.poll() is None:
             p.send_signal(sig)
@@ -246,9 +246,13 @@ def inside(args) -> int:
                                         '--rate', str(args.rate)], env, logs / 'player.log')
         rc_play = player.wait()
         player._gait_log.close()  # type: ignore[attr-defined]
-        time.sleep(2.0)  # the events the nodes release when the stream goes idle (idle_flush_s)
-        rec_code = _stop({'recorder': procs.pop('recorder')}, signal.SIGTERM)['recorder']
+        # the events the nodes release when the stream goes idle (idle_flush_s, 2 s), and that flush's end: a node
+        # stopped in the middle of it takes long to exit
+        time.sleep(4.0)
+        # the nodes first, while the recorder still reads what they write; then the recorder closes its bag
+        recorder = procs.pop('recorder')
         codes = _stop(procs)
+        rec_code = _stop({'recorder': recorder}, signal.SIGTERM)['recorder']
         for i, role in enumerate(ROLES, start=1):
             sent, got = link_bytes(i)
             print(f'demo-hosts: {role:9s} sent {sent / 1e6:7.2f} MB, received {got / 1e6:7.2f} MB over its link')
