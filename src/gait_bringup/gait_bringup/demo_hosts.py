@@ -250,9 +250,8 @@ def inside(args) -> int:
         # stopped in the middle of it takes long to exit
         time.sleep(4.0)
         # the nodes first, while the recorder still reads what they write; then the recorder closes its bag
-        recorder = procs.pop('recorder')
-        codes = _stop(procs)
-        rec_code = _stop({'recorder': recorder}, signal.SIGTERM)['recorder']
+        codes = _stop({k: v for k, v in procs.items() if k != 'recorder'})
+        rec_code = _stop({'recorder': procs['recorder']}, signal.SIGTERM)['recorder']
         for i, role in enumerate(ROLES, start=1):
             sent, got = link_bytes(i)
             print(f'demo-hosts: {role:9s} sent {sent / 1e6:7.2f} MB, received {got / 1e6:7.2f} MB over its link')

@@ -74,7 +74,7 @@ def test_jobs_2_on_a_folder_gives_the_outputs_of_single_runs(batch):
         assert (out / f'{name}.log').read_text().count('frames in:') == 1
 
 
-def test_a_bad_bag_fails_alone_and_is_reported(batch, capsys):
+def test_a_bad_bag_fails_alone_and_is_reported(batch):
     rc, out, _ = batch
     assert rc == 1  # one bag failed, the others were processed
     log = (out / 'broken.log').read_text()

@@ -121,8 +121,11 @@ class GaitFitter:
         """Process one frame; returns the results released now (in frame order)."""
         c = self.config
         fr = self._admit(inp)
-        if c.mode == 'per_frame':
-            return [self.per_frame.fit(fr) if fr.valid else fr.skipped()]
+        if c.mode == 'per_frame':  # every render is the frame's own
+            n0, res = self.stats['renders'], self.per_frame.fit(fr) if fr.valid else fr.skipped()
+            self.stats['frame_renders'] += self.stats['renders'] - n0
+            self.stats['frames_fitted'] += res.fitted
+            return [res]
         tl, rel = self.timeline, self.release
         if tl.update(inp.cycle, self.placement.footprint_floor):
             rel.first_key_frame()

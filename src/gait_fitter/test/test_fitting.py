@@ -464,6 +464,14 @@ def test_the_renders_of_each_fitted_frame_are_counted_apart_from_the_searches(co
     assert f.stats['renders'] - f.stats['frame_renders'] > 0  # the key-frame searches
 
 
+def test_in_the_per_frame_mode_every_render_is_the_frames_own():
+    walk, masks = _walk(n_frames=6)
+    f = GaitFitter(FitterConfig(mode='per_frame', per_frame_max_evals=20), camera=CAM)
+    res = _run(f, _inputs(walk, masks))
+    assert f.stats['frames_fitted'] == sum(r.fitted for r in res) == 6
+    assert f.stats['frame_renders'] == f.stats['renders'] > 6
+
+
 def test_template_alignment_slides_a_cut_person_out_of_the_image():
     """A walker half out of the image: the model pixels outside it do not count, so the best slide puts the
     model where the person is (partly outside), not wholly inside the image."""
