@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
+from functools import lru_cache
 
 import numpy as np
 
@@ -60,6 +61,20 @@ SEGMENT_NAMES = (
 
 def _spow(x: np.ndarray, e: float) -> np.ndarray:
     out: np.ndarray = np.sign(x) * np.abs(x) ** e
+    return out
+
+
+@lru_cache(maxsize=256)
+def _grid_powers(e1: float, e2: float, n_theta: int, n_phi: int) -> tuple[np.ndarray, ...]:
+    """``C(theta, e1), S(theta, e1), C(phi, e2), S(phi, e2)`` on the sampling grid of
+    :meth:`Superquadric.surface_points` (read-only; shared by every part of that squareness: a renderer for a
+    new build samples its parts without recomputing them)."""
+    theta = np.linspace(-math.pi / 2, math.pi / 2, n_theta)
+    phi = np.linspace(-math.pi, math.pi, n_phi, endpoint=False)
+    th, ph = np.meshgrid(theta, phi, indexing='ij')
+    out = (_spow(np.cos(th), e1), _spow(np.sin(th), e1), _spow(np.cos(ph), e2), _spow(np.sin(ph), e2))
+    for a in out:
+        a.setflags(write=False)
     return out
 
 
@@ -111,16 +126,16 @@ class Superquadric:
         if n_theta < 2 or n_phi < 3:
             msg = f'need n_theta >= 2 and n_phi >= 3, got n_theta={n_theta}, n_phi={n_phi}'
             raise ValueError(msg)
-        theta = np.linspace(-math.pi / 2, math.pi / 2, n_theta)
-        phi = np.linspace(-math.pi, math.pi, n_phi, endpoint=False)
-        th, ph = np.meshgrid(theta, phi, indexing='ij')
-        return self.surface_at(th, ph).reshape(-1, 3)
+        ct, st, cp, sp = _grid_powers(self.e1, self.e2, n_theta, n_phi)
+        return self._surface(ct, st, cp, sp).reshape(-1, 3)
 
     def surface_at(self, theta: np.ndarray, phi: np.ndarray) -> np.ndarray:
         """Surface points ``(..., 3)`` (part frame, m) at broadcastable parameter arrays (rad)."""
         th, ph = np.broadcast_arrays(np.asarray(theta, dtype=float), np.asarray(phi, dtype=float))
-        ct, st = _spow(np.cos(th), self.e1), _spow(np.sin(th), self.e1)
-        cp, sp = _spow(np.cos(ph), self.e2), _spow(np.sin(ph), self.e2)
+        return self._surface(_spow(np.cos(th), self.e1), _spow(np.sin(th), self.e1),
+                             _spow(np.cos(ph), self.e2), _spow(np.sin(ph), self.e2))
+
+    def _surface(self, ct: np.ndarray, st: np.ndarray, cp: np.ndarray, sp: np.ndarray) -> np.ndarray:
         x1 = self.a1 * ct * cp
         x2 = self.a2 * ct * sp
         x3 = self.a3 * st

@@ -172,6 +172,9 @@ class FitterConfig:
     #: (DeepMimic: hip+knee 5.3 and 10.3 deg against 4.9 and 8.6 without), for a quarter to a third more search
     #: renders a frame (the bundled bag: 10.7 against 8.1). Offline the factors are searched once anyway.
     refine_online: bool = False
+    #: Offline, on a pass after a turn, keep the build, height scale and factors the first pass found (only the
+    #: pass's key instants are searched) instead of searching them again from their priors.
+    amortise_passes: bool = True
     #: Use every n-th eligible buffered frame in the factor search.
     search_subsample: int = ranged(2, 1)
     #: At most this many frames in the factor search: the most recent ones live (6: each online refinement

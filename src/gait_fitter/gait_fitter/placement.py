@@ -69,6 +69,9 @@ class Placement:
         self.stats = scorer.stats
         self._memos: dict[str, tuple[_MemoKey, object]] = {}
         self._kappa_tables: dict[tuple[ShapeKey, float, float, float], np.ndarray] = {}
+        #: kappa_posterior by (build, knee, offsets, the footprint steps).
+        self._kappa_posteriors: dict[tuple[ShapeKey, float, tuple[float, float], tuple[float, ...]],
+                                     tuple[float, float]] = {}
         #: Key frames (frame index) whose footprint step was rejected, and why (:meth:`implausible_step`).
         self.step_rejections: dict[int, str] = {}
 
@@ -206,14 +209,23 @@ class Placement:
         """``(mean, sd)`` of the person's hip factor: the Gaussian prior ``1 +- kappa_sd`` times one Gaussian
         measurement per key frame whose step comes from the footprints (:meth:`footprint_kappa`; steps vary by
         a few per cent within a walk, less than a step's measurement error, so they measure one factor)."""
+        steps = tuple(kf.step_m for kf in self.timeline.key_frames
+                      if kf.source == 'footprints' and math.isfinite(kf.step_m))
+        key = (self.person.shape_key, knee, self._offsets(offsets), steps)
+        hit = self._kappa_posteriors.get(key)
+        if hit is not None:
+            return hit
+        if len(self._kappa_posteriors) > 1024:
+            self._kappa_posteriors.clear()
         sd0 = self.config.kappa_sd
         prec, acc = 1.0 / sd0 ** 2, 1.0 / sd0 ** 2
-        for kf in self.timeline.key_frames:
-            if kf.source == 'footprints' and math.isfinite(kf.step_m):
-                k, sd = self.footprint_kappa(kf.step_m, knee, offsets)
-                prec += 1.0 / sd ** 2
-                acc += k / sd ** 2
-        return acc / prec, 1.0 / math.sqrt(prec)
+        for step in steps:
+            k, sd = self.footprint_kappa(step, knee, offsets)
+            prec += 1.0 / sd ** 2
+            acc += k / sd ** 2
+        out = acc / prec, 1.0 / math.sqrt(prec)
+        self._kappa_posteriors[key] = out
+        return out
 
     def kappa_sd_at(self, tm: Timing, knee: float) -> float:
         """Posterior SD of the kappa :meth:`pose_at` gives at timing ``tm``: :meth:`kappa_posterior`'s where every

@@ -73,6 +73,8 @@ class Tuner:
         self.stats = placement.stats
         #: A factor search has ended (the factors in use were searched).
         self.searched = False
+        #: A factor search has ended in the current pass (offline the pass's searches wait for its whole search).
+        self.pass_searched = False
         #: The legs of the current pass are assigned.
         self.legs_assigned = False
         #: Mean RQI of the two leg assignments tried at the first key frame (first_key_frame_phase first).
@@ -98,6 +100,7 @@ class Tuner:
 
     def new_pass(self) -> None:
         self.legs_assigned = False
+        self.pass_searched = False
 
     # -- legs ----------------------------------------------------------------------------------------
     def assign_legs(self, yaw: float) -> None:
@@ -146,7 +149,18 @@ class Tuner:
     def whole_search(self, settle: Callable[[], None]) -> None:
         """The whole-sequence search, then the key instants, each run to its end by ``settle`` (the fitter's
         update and search loop); where the first key frame's leg assignments tied (:meth:`assignment_tied`), again
-        under the other assignment, keeping the one whose tuned model scores the higher :meth:`search_score`."""
+        under the other assignment, keeping the one whose tuned model scores the higher :meth:`search_score`.
+
+        On a pass after a turn (``amortise_passes``) the person's build, height scale and factors are those the
+        first pass found, and only the pass's own key instants are searched: the searches' cost is paid once per
+        walker, not once per pass. (Searching each pass again from the priors, ``amortise_passes`` false, cost 2.1
+        times the renders on the bundled walk looped 16 times, and its factors wandered pass after pass: hip+knee
+        4.3 deg against 2.2.)"""
+        if self.config.amortise_passes and self.timeline.turns and self.searched:
+            self.pass_searched = True
+            self.refine_key_instants(redo=True)
+            settle()
+            return
         self.queue_full_search()
         settle()
         if not self.assignment_tied():
@@ -274,7 +288,7 @@ class Tuner:
         values; each factor's span shrinks to ``3 x`` its last change (at least ``refine_span_min``).
         """
         c, pl, p = self.config, self.placement, self.person
-        first = not self.searched
+        first, first_of_pass = not self.searched, not self.pass_searched
         try:
             frames = self.search_frames()
             if not frames:
@@ -295,7 +309,7 @@ class Tuner:
                 if whole:
                     frames = [(f, self.timeline.timing(f.stamp, pl.heading())) for f, _ in frames]
                 x, sd = yield from self._posterior_search(frames, spans, confidence=last and full and c.factor_confidence,
-                                                          width=c.tune_width and not shape,
+                                                          width=c.tune_width and not (c.tune_shape and c.release == 'end'),
                                                           lean=shape and c.tune_trunk_lean, arms=last)
                 p.width, p.knee, p.shoulder, p.elbow = x['width'], x['knee'], x['shoulder'], x['elbow']
                 p.shoulder_offset, p.hip_offset, p.knee_offset = x['shoulder_offset'], x['hip_offset'], x['knee_offset']
@@ -306,8 +320,8 @@ class Tuner:
                            min(c.refine_span, max(c.refine_span_min, 3.0 * abs(x[k] - old[k]))) for k in x}
             if sd is not None:
                 p.factor_sd = sd
-            self.searched = True
-            if first:
+            self.searched = self.pass_searched = True
+            if first or (first_of_pass and c.release == 'end'):
                 self.refine_key_instants(redo=True)
         finally:
             self._factor_queued = False

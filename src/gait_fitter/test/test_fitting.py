@@ -568,6 +568,28 @@ def test_a_turn_starts_a_new_pass_offline():
     assert ious0[1] < 0.6, ious0
 
 
+def test_later_passes_keep_the_person_and_cost_fewer_renders_offline():
+    """Offline, a pass after a turn keeps the build and factors of the first (``amortise_passes``): one factor
+    search in all, fewer renders than searching each pass again, each pass's key instants still refined, and the way
+    back fitted as well as the way there."""
+    walk, masks, turns = _folded_walk()
+    out = {}
+    for amortise in (True, False):
+        fitter = GaitFitter(_config(walk, release='end', search_budget=0, hold_max_frames=300, window_frames=300,
+                                    hold_for_first_search=False, key_frame_time_range_s=0.06,
+                                    amortise_passes=amortise), CAM)
+        res = _run(fitter, _inputs(walk, masks))
+        assert fitter.turns == 2
+        out[amortise] = (dict(fitter.stats), _pass_ious(res, masks, turns))
+    (st, ious), (st0, ious0) = out[True], out[False]
+    assert st['searches'] == 1 and st0['searches'] == 3
+    assert st['renders'] < 0.8 * st0['renders'], (st['renders'], st0['renders'])
+    assert st['time_evals'] == st0['time_evals'] > 0  # each pass's key instants are refined
+    assert min(ious) > 0.85, ious
+    assert max(abs(q - ious[0]) for q in ious) < 0.03, ious  # later passes fitted as well as the first
+    assert ious0[0] == ious[0]  # the first pass is the same either way
+
+
 def test_refined_release_waits_for_the_next_key_frame_only():
     """``release='next_key_frame'``: a frame comes out once a key frame after it is known (so its phase is
     interpolated), not later: the factor refinements of later key frames do not hold it."""
