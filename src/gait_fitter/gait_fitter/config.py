@@ -200,6 +200,10 @@ class FitterConfig:
     #: 'template' the shift climbs from the previous frame's by at most ``phase_step`` a frame (3-4 renders).
     phase_search: float = ranged(0.08, 0.0, 0.25)
     phase_step: float = ranged(0.02, 0.0, lo_open=True)
+    #: The shift climbs on every n-th fitted frame; the frames between keep the last shift (one alignment each).
+    #: Measured on the mocap renders with 3 (a fitted frame then takes about 2.8 renders, not 4.6): hip+knee
+    #: +0.01-0.09 deg and IoU -0.003 offline; live -0.6 to +0.5 deg by walk (mean +0.06) and IoU -0.005 to -0.01.
+    phase_climb_every: int = ranged(1, 1)
     #: Prior SD of that shift (cycles): the shift maximises ``RQI - e * (shift / phase_shift_sd)^2 / 2``, ``e`` the
     #: frame's RQI worth one nat (``prior_cell_m``), so the silhouette moves it only where its evidence is strong;
     #: 0 = no prior, the RQI alone. 0 live, where the shift also carries the key frames' own timing error (their

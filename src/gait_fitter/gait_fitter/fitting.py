@@ -62,7 +62,7 @@ from gait_fitter.person import Person
 from gait_fitter.placement import Placement
 from gait_fitter.release import release_policy
 from gait_fitter.render import SilhouetteRenderer
-from gait_fitter.scheduler import FACTORS, Scheduler
+from gait_fitter.scheduler import FACTORS, KEY_INSTANTS, Scheduler
 from gait_fitter.scoring import Correction, Scorer
 from gait_fitter.timeline import Timeline, Timing
 from gait_fitter.tuning import Tuner
@@ -140,18 +140,25 @@ class GaitFitter:
             rel.hold(fr)
             return out + rel.expire_before_key_frames()
         # A frame shed upstream under overload costs no search time either: the searches wait for the next frame.
-        if not rel.searches_wait(self.tuner.pass_searched) and fr.reason != 'shed':
+        search = not rel.searches_wait(self.tuner.pass_searched) and fr.reason != 'shed'
+        budget = c.search_budget
+        if search:  # the key frames' records and placement searches first: the frames released now stand on them
             self._prepare()
-            self._run(c.search_budget)
+            spent = self.scheduler.run(budget, below=KEY_INSTANTS)
+            budget = budget - spent if budget > 0 else 0
+            search = budget != 0 or c.search_budget <= 0
         rel.hold(fr)
-        if rel.warming_up():
-            return out  # the first key frame's searches are still running: hold
-        busy = self.scheduler.pending(below=FACTORS) or self.tuner.first_search_pending
-        for f in rel.due(tl.key_frames[-1].stamp, busy):
-            if rel.search_first and not self.tuner.searched and self.tuner.enabled:
-                self.tuner.queue_full_search()  # an overflow: the factors searched over what is held so far
-                self._run(0)
-            out.append(self._fit(f))
+        if not rel.warming_up():  # (else the first key frame's searches are still running: hold)
+            busy = self.scheduler.pending(below=FACTORS) or self.tuner.first_search_pending
+            for f in rel.due(tl.key_frames[-1].stamp, busy):
+                if rel.search_first and not self.tuner.searched and self.tuner.enabled:
+                    self.tuner.queue_full_search()  # an overflow: the factors searched over what is held so far
+                    self._run(0)
+                out.append(self._fit(f))
+        # The key instants and factors come after the frames the step releases, so that they do not delay them: a
+        # search that ends in this step applies from the next frame on.
+        if search:
+            self._run(budget)
         return out
 
     def flush(self) -> list[FitResult]:

@@ -21,7 +21,7 @@ import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -72,6 +72,9 @@ class MotionModel:
     coefficients: NDArray[np.float64]
     name: str = 'custom'
     provenance: dict[str, Any] = field(default_factory=dict, compare=False, repr=False)
+    #: Phase -> (left, right) curves, for :meth:`angles` at one phase.
+    _curve_cache: dict[float, tuple[list[float], list[float]]] = field(default_factory=dict, init=False,
+                                                                       compare=False, repr=False)
 
     def __post_init__(self) -> None:
         validate(self)
@@ -165,6 +168,9 @@ class MotionModel:
             ``l_p_hip, r_p_hip, l_knee, r_knee, l_p_shoulder, r_p_shoulder, l_elbow, r_elbow`` (rad),
             the order of :data:`gait_fitter.kinematics.ANGLE_NAMES`.
         """
+        vals = (hip_scale, knee_scale, shoulder_scale, elbow_scale, shoulder_offset, hip_offset, knee_offset)
+        if isinstance(phase, float) and all(isinstance(v, float) for v in vals):
+            return self._angles_one(float(phase), *cast('tuple[float, ...]', vals))
         p = np.asarray(phase, dtype=np.float64)
         if p.ndim > 1:
             msg = f'phase must be a scalar or have shape (N,), got {p.shape}'
@@ -185,6 +191,32 @@ class MotionModel:
             if np.any(o != 0.0):
                 out[..., j] += o
                 out[..., j + 1] += o
+        return out
+
+    def _angles_one(self, phase: float, *factors: float) -> np.ndarray:
+        """:meth:`angles` at one phase with float factors (the same arithmetic; the searches score the same frames,
+        so the same phases, under many factors: the curves at a phase are kept)."""
+        cached = self._curve_cache.get(phase)
+        if cached is None:
+            if len(self._curve_cache) > 4096:
+                self._curve_cache.clear()
+            p = np.asarray(phase, dtype=np.float64)
+            cached = self._curve_cache[phase] = (self.curves(p - LEFT_PHASE_OFFSET).tolist(), self.curves(p).tolist())
+        left, right = cached
+        scales, (shoulder_offset, hip_offset, knee_offset) = factors[:4], factors[4:]
+        out = np.empty(8)
+        for j in range(4):
+            out[2 * j] = scales[j] * left[j]
+            out[2 * j + 1] = scales[j] * right[j]
+        if shoulder_offset != 0.0:
+            out[4] += shoulder_offset
+            out[5] += shoulder_offset
+        if hip_offset != 0.0:
+            out[0] += hip_offset
+            out[1] += hip_offset
+        if knee_offset != 0.0:
+            out[2] += knee_offset
+            out[3] += knee_offset
         return out
 
     def table(self, n: int = 1000) -> NDArray[np.float64]:

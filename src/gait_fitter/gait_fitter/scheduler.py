@@ -3,7 +3,8 @@
 Every search (leg assignment, silhouette kappa, key instants, factors) is a generator that yields after each
 RQI render; the fitter queues it with a priority (:data:`PLACEMENT`, then :data:`KEY_INSTANTS`, then
 :data:`FACTORS`; first come first within one) and :meth:`Scheduler.run` advances the queue by ``search_budget``
-renders per ``step()``. A search applies its result when it ends, and a running factor search is preempted by
+renders per ``step()`` (the placement searches before the frames the step releases, the others after them, so
+that they do not delay them). A search applies its result when it ends, and a running factor search is preempted by
 a new key frame's placement search. The order depends only on the frame sequence, so offline == online and
 ``step()`` stays deterministic; ``flush()`` / ``refit()`` run every pending search to its end (budget 0). Once
 the first factor search has ended, a step spends at most ``refine_budget`` renders on the factor refinements
@@ -39,12 +40,16 @@ class Scheduler:
         """Any search queued (of a priority number lower than ``below``)."""
         return any(below is None or j[0] < below for j in self._jobs)
 
-    def run(self, budget: int, refine_limit: int = 0) -> None:
-        """Advance the queued searches by ``budget`` renders (0: run them all to the end); at most
-        ``refine_limit`` of them (0: no limit) on :data:`FACTORS` searches."""
+    def run(self, budget: int, refine_limit: int = 0, below: int | None = None) -> int:
+        """Advance the queued searches (of a priority number lower than ``below``) by ``budget`` renders (0: run
+        them all to the end); at most ``refine_limit`` of them (0: no limit) on :data:`FACTORS` searches. Returns
+        the renders spent."""
         start = self.stats['renders']
-        while self._jobs and (budget <= 0 or self.stats['renders'] - start < budget):
-            job = min(self._jobs, key=lambda j: (j[0], j[1]))
+        while budget <= 0 or self.stats['renders'] - start < budget:
+            jobs = [j for j in self._jobs if below is None or j[0] < below]
+            if not jobs:
+                break
+            job = min(jobs, key=lambda j: (j[0], j[1]))
             if refine_limit and job[0] >= FACTORS and self.stats['renders'] - start >= refine_limit:
                 break
             try:
@@ -53,6 +58,7 @@ class Scheduler:
                 self._jobs.remove(job)
                 if self.on_done is not None:
                     self.on_done()
+        return self.stats['renders'] - start
 
     def drop(self) -> None:
         """Close and forget every queued search."""

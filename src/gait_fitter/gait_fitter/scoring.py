@@ -253,9 +253,11 @@ class Correction:
         self.scorer = scorer
         #: Phase shift (cycles) of the previous frame, where the next one's climb starts.
         self.phase_shift = 0.0
+        self._frames = 0
 
     def reset(self) -> None:
         self.phase_shift = 0.0
+        self._frames = 0
 
     def apply(self, fr: Frame, tm: Timing, pose: np.ndarray, kappa: float, cycle_ns: float,
               retime: Retime) -> tuple[np.ndarray, Timing, float, str]:
@@ -274,7 +276,12 @@ class Correction:
             return qa, p, t2, k
 
         d = 0.0
-        if rp > 0:
+        climb = self._frames % c.phase_climb_every == 0
+        self._frames += 1
+        if rp > 0 and not climb:
+            d = min(rp, max(-rp, self.phase_shift))
+            cand = aligned(d)
+        elif rp > 0:
             h = c.phase_step
             # the shift's prior, 0 +- phase_shift_sd, in RQI units (one nat = iou_per_nat of this frame)
             w = 0.5 * self.scorer.iou_per_nat(fr) / c.phase_shift_sd ** 2 if c.phase_shift_sd > 0 else 0.0

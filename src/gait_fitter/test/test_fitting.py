@@ -448,14 +448,17 @@ def test_the_phase_shift_prior_holds_the_shift_unless_the_silhouette_insists():
     assert abs(means[0.002]) < abs(means[0.02]) < abs(means[0.0]) + 1e-9
 
 
-@pytest.mark.parametrize(('correction', 'phase_search', 'per_frame'), [
-    ('none', 0.0, (1, 1)), ('template', 0.0, (2, 2)), ('template', 0.08, (4, 5))])
-def test_the_renders_of_each_fitted_frame_are_counted_apart_from_the_searches(correction, phase_search, per_frame):
+@pytest.mark.parametrize(('correction', 'phase_search', 'every', 'per_frame'), [
+    ('none', 0.0, 1, (1, 1)), ('template', 0.0, 1, (2, 2)), ('template', 0.08, 1, (4, 5)),
+    ('template', 0.08, 3, (2.5, 3.1))])
+def test_the_renders_of_each_fitted_frame_are_counted_apart_from_the_searches(correction, phase_search, every,
+                                                                              per_frame):
     """A fitted frame costs its output mask, plus one alignment per phase tried: 1 with no correction, 2 with the
-    slide alone, 4-5 with the phase climb (three phases and at most one refinement); the key-frame searches'
-    renders are the rest of ``renders``."""
+    slide alone, 4-5 with the phase climb (three phases and at most one refinement), 2 on the frames between climbs
+    (``phase_climb_every``); the key-frame searches' renders are the rest of ``renders``."""
     walk, masks = _walk()
-    f = GaitFitter(_config(walk, correction=correction, phase_search=phase_search), camera=CAM)
+    f = GaitFitter(_config(walk, correction=correction, phase_search=phase_search, phase_climb_every=every),
+                   camera=CAM)
     res = _run(f, _inputs(walk, masks))
     n = sum(r.fitted for r in res)
     assert f.stats['frames_fitted'] == n > 30
@@ -614,6 +617,27 @@ def test_refined_release_waits_for_the_next_key_frame_only():
         assert n <= nxt[0] + LAG + 2, (i, n, nxt[0])
         if kfs[0] < i:
             assert r.timing == TIMING_BETWEEN
+
+
+def test_a_step_fits_its_frames_before_it_spends_renders_on_the_factor_search():
+    """Live, the factor search's renders of a step come after the frames the step releases (they do not delay
+    them): no factor evaluation happens between a step's start and the fit of a frame it releases."""
+    walk, masks = _walk(n_frames=90, kappa=1.1)
+    fitter = GaitFitter(_config(walk, hold_for_first_search=False, search_budget=16), CAM)
+    evals = ('knee_evals', 'arm_evals', 'width_evals')
+    at_fit, fit = [], fitter._fit
+
+    def spy(fr):
+        at_fit.append(tuple(fitter.stats[k] for k in evals))
+        return fit(fr)
+    fitter._fit = spy
+    moved = 0
+    for inp in _inputs(walk, masks):
+        start, at_fit[:] = tuple(fitter.stats[k] for k in evals), []
+        fitter.step(inp)
+        assert all(a == start for a in at_fit), (inp.index, start, at_fit)
+        moved += tuple(fitter.stats[k] for k in evals) != start
+    assert moved > 5  # the factor search ran over several steps (within their budget), after their frames
 
 
 def test_a_shed_frame_costs_no_search_renders():
