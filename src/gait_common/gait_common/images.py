@@ -71,6 +71,21 @@ def image_to_array(encoding: str, height: int, width: int, step: int, data: Buff
     return img[..., 2::-1]  # rgba8 -> bgr
 
 
+def image_to_gray(encoding: str, height: int, width: int, step: int, data: Buffer) -> NDArray[np.uint8]:
+    """The image bytes as (H, W) uint8 gray: :func:`to_gray` of :func:`image_to_array`, without the copy of a
+    reversed-channel view (rgb8 and rgba8 are converted from their own channel order; same pixels)."""
+    import cv2
+
+    enc = encoding.lower()
+    if enc not in ('rgb8', 'rgba8'):
+        return to_gray(image_to_array(encoding, height, width, step, data))
+    buf = np.frombuffer(memoryview(data), dtype=np.uint8)
+    channels = _check_layout(encoding, height, width, step, buf.size)
+    img = buf[: step * height].reshape(height, step)[:, : width * channels].reshape(height, width, channels)
+    gray = cv2.cvtColor(img, cv2.COLOR_RGB2GRAY if enc == 'rgb8' else cv2.COLOR_RGBA2GRAY)
+    return np.asarray(gray, dtype=np.uint8)
+
+
 def to_gray(image: np.ndarray) -> np.ndarray:
     """(H, W) uint8 gray from gray or BGR input."""
     if image.ndim == 2:

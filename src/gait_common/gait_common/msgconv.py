@@ -10,7 +10,7 @@ import array
 
 import numpy as np
 
-from gait_common.images import image_to_array, mask_to_bool
+from gait_common.images import image_to_array, image_to_gray, mask_to_bool
 
 
 def stamp_to_ns(stamp) -> int:
@@ -26,6 +26,11 @@ def set_stamp(stamp, ns: int) -> None:
 def image_msg_to_array(msg) -> np.ndarray:
     """sensor_msgs/Image -> (H, W) gray or (H, W, 3) BGR uint8 (raises ImageError)."""
     return image_to_array(msg.encoding, int(msg.height), int(msg.width), int(msg.step), msg.data)
+
+
+def image_msg_to_gray(msg) -> np.ndarray:
+    """sensor_msgs/Image -> (H, W) uint8 gray (raises ImageError)."""
+    return image_to_gray(msg.encoding, int(msg.height), int(msg.width), int(msg.step), msg.data)
 
 
 def mask_msg_to_bool(msg) -> np.ndarray:

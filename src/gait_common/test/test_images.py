@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from gait_common.errors import ImageError
-from gait_common.images import image_to_array, mask_to_bool
+from gait_common.images import image_to_array, image_to_gray, mask_to_bool, to_gray
 
 
 def _img(h=4, w=5, c=3, seed=0):
@@ -75,3 +75,22 @@ def test_mask_nonzero_is_person():
 def test_mask_must_be_mono8():
     with pytest.raises(ImageError, match='mono8'):
         mask_to_bool('bgr8', 1, 1, 3, bytes(3))
+
+
+@pytest.mark.parametrize('enc,channels', [('rgb8', 3), ('rgba8', 4), ('bgr8', 3), ('bgra8', 4), ('mono8', 1)])
+@pytest.mark.parametrize('pad', [0, 3])
+def test_gray_straight_from_the_bytes_equals_gray_of_the_bgr_image(enc, channels, pad):
+    """``image_to_gray`` converts rgb8 / rgba8 from their own channel order (no copy of a reversed view) and gives
+    the pixels ``to_gray(image_to_array(...))`` gives, padded rows (step > width * channels) included."""
+    h, w = 7, 9
+    step = w * channels + pad
+    data = np.random.default_rng(3).integers(0, 256, h * step, dtype=np.uint8).tobytes()
+    out = image_to_gray(enc, h, w, step, data)
+    assert out.shape == (h, w) and out.dtype == np.uint8
+    assert np.array_equal(out, to_gray(image_to_array(enc, h, w, step, data)))
+
+
+def test_gray_reports_a_bad_layout_like_the_image():
+    with pytest.raises(ImageError) as err:
+        image_to_gray('rgb8', 4, 5, 15, bytes(10))
+    assert err.value.reason == 'bad_step'

@@ -10,8 +10,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from gait_common.errors import ImageError
-from gait_common.images import to_gray
-from gait_common.msgconv import image_msg_to_array, mask_msg_to_bool, stamp_to_ns
+from gait_common.msgconv import image_msg_to_gray, mask_msg_to_bool, stamp_to_ns
 from gait_common.streamcheck import CLOCK_JUMP, OK, StampCheck, StampCheckConfig
 from gait_common.sync import StampSync, SyncConfig
 from gait_msgs.msg import Tracks
@@ -95,7 +94,7 @@ class TrackerProcessor:
             status, detail = verdict, f'stamp {stamp} ns is not after the previous image\'s {self.stamps.last_ns} ns'
         else:
             try:
-                gray = to_gray(image_msg_to_array(msg))
+                gray = image_msg_to_gray(msg)
             except ImageError as err:
                 status, detail = err.reason, err.detail
         out.extend(self._release(self.sync.add_primary(stamp, _Pending(index, msg.header, gray, status, detail))))

@@ -346,11 +346,28 @@ def select_corners(strength: np.ndarray, region: np.ndarray | None = None, *, wi
     return np.asarray(out, dtype=np.float32).reshape(-1, 2)
 
 
+def _box(mask: np.ndarray) -> tuple[int, int, int, int] | None:
+    """Bounding box ``(y0, y1, x0, x1)`` (end exclusive) of the True pixels of a (H, W) bool mask, None if none."""
+    rows = np.flatnonzero(mask.any(axis=1))
+    if rows.size == 0:
+        return None
+    cols = np.flatnonzero(mask[rows[0]:rows[-1] + 1].any(axis=0))
+    return int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1
+
+
 def _dilate(mask: np.ndarray, radius: int) -> np.ndarray:
     if radius <= 0:
         return mask.copy()
+    out = np.zeros(mask.shape, bool)
+    box = _box(mask)
+    if box is None:
+        return out
+    # Only the mask's box grown by the radius can change: dilate that window (same pixels as the whole frame).
+    h, w = mask.shape
+    y0, y1, x0, x1 = max(0, box[0] - radius), min(h, box[1] + radius), max(0, box[2] - radius), min(w, box[3] + radius)
     k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * radius + 1, 2 * radius + 1))
-    return cv2.dilate(mask.astype(np.uint8), k) > 0
+    out[y0:y1, x0:x1] = cv2.dilate(mask[y0:y1, x0:x1].astype(np.uint8), k) > 0
+    return out
 
 
 def _apply_h(H: np.ndarray, pts: np.ndarray) -> np.ndarray:
@@ -656,10 +673,12 @@ class FeatureTracker:
         if mask is not None:
             # The head region is the top of the person's (largest) blob: a stray blob of noise above
             # or beside the walker must not move it off the person.
-            body = _largest_blob(mask)
-            ys, xs = np.nonzero(body)
-            if ys.size == 0:
+            box = _box(mask)
+            if box is None:
                 return head
+            body = _largest_blob(mask[box[0]:box[1], box[2]:box[3]])  # the blobs all lie in the mask's box
+            ys, xs = np.nonzero(body)
+            ys, xs = ys + box[0], xs + box[2]
             top, bottom = float(ys.min()), float(ys.max())
             limit = top + cfg.head_fraction * (bottom - top + 1)
             # Inside the mask itself; in the dilation ring only if moving (not background).

@@ -17,6 +17,7 @@ from gait_tracker.tracking import (
     TrackerConfig,
     TrackerOutput,
     _apply_h,
+    _dilate,
     corner_strength,
     select_corners,
 )
@@ -396,3 +397,18 @@ def test_working_resolution_checks_the_mask_size():
     g = np.zeros((720, 960), np.uint8)
     with pytest.raises(ValueError, match='mask must have shape'):
         FeatureTracker(TrackerConfig(max_height_px=240)).step(g, np.zeros((240, 320), bool))
+
+
+def test_dilation_in_the_masks_box_equals_the_whole_frame_dilation():
+    """``_dilate`` works in the mask's box grown by the radius: the same pixels as dilating the whole frame,
+    masks touching the borders and empty masks included."""
+    rng = np.random.default_rng(1)
+    for trial in range(200):
+        h, w = (int(v) for v in rng.integers(10, 80, 2))
+        m = np.zeros((h, w), bool)
+        for _ in range(int(rng.integers(0, 4))):
+            y, x = int(rng.integers(0, h)), int(rng.integers(0, w))
+            m[y:y + int(rng.integers(1, 20)), x:x + int(rng.integers(1, 20))] = True
+        r = int(rng.integers(1, 12))
+        k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+        assert np.array_equal(_dilate(m, r), cv2.dilate(m.astype(np.uint8), k) > 0), trial
