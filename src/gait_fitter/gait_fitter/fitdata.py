@@ -8,6 +8,7 @@ area, centroid, feet and head rows) or the reason it is skipped.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 
@@ -114,6 +115,11 @@ class SmallSilhouette:
     x0: int
     y0: int
     area: int
+
+    @functools.cached_property
+    def crop_f32(self) -> np.ndarray:
+        """``crop`` as float32 0 / 1 (the template alignment's window is filled from it)."""
+        return self.crop.astype(np.float32)
 
 
 @dataclass

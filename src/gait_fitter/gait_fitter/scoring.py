@@ -188,8 +188,8 @@ class Scorer:
         R = int(math.ceil(range_m * abs(ppm)))
         mh, mw = m.shape
         g = 0.0
+        cols = np.count_nonzero(m, axis=0)
         if s.area > 0:
-            cols = np.count_nonzero(m, axis=0)
             g = fr.silhouette.cx / f - (bx + float(np.dot(cols, np.arange(mw) + 0.5)) / max(1, int(cols.sum())))
         g = int(round(g)) if math.isfinite(g) else 0
         Lp, Rp = R + max(0, -g), R + max(0, g)
@@ -199,11 +199,11 @@ class Scorer:
         ox0, oy0 = max(wx0, sx), max(wy0, sy)
         ox1, oy1 = min(wx0 + win.shape[1], sx + sc.shape[1]), min(wy0 + mh, sy + sc.shape[0])
         if ox1 > ox0 and oy1 > oy0:
-            win[oy0 - wy0:oy1 - wy0, ox0 - wx0:ox1 - wx0] = sc[oy0 - sy:oy1 - sy, ox0 - sx:ox1 - sx]
+            win[oy0 - wy0:oy1 - wy0, ox0 - wx0:ox1 - wx0] = s.crop_f32[oy0 - sy:oy1 - sy, ox0 - sx:ox1 - sx]
         inter = cv2.matchTemplate(win, m.astype(np.float32), cv2.TM_CCORR)[0].astype(float)
         # the model's area inside the image at each shift (a model slid out of the image loses those pixels)
         W = r.shape[1]
-        csum = np.concatenate([[0.0], np.cumsum(np.count_nonzero(m, axis=0))])
+        csum = np.concatenate([[0.0], np.cumsum(cols)])
         left = bx - Lp + np.arange(inter.size)  # image column of the model's first column at each shift
         lo_c = np.clip(-left, 0, mw)
         hi_c = np.clip(W - left, 0, mw)
