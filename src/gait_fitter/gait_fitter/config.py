@@ -172,6 +172,11 @@ class FitterConfig:
     #: (DeepMimic: hip+knee 5.3 and 10.3 deg against 4.9 and 8.6 without), for a quarter to a third more search
     #: renders a frame (the bundled bag: 10.7 against 8.1). Offline the factors are searched once anyway.
     refine_online: bool = False
+    #: Live, spend a step's key-instant and factor search renders after fitting the frames it releases (the
+    #: placement searches still before them), so that the searches do not delay those frames' outputs by up to
+    #: ``search_budget`` renders; a search that ends in a step then applies from the next frame on. Off by default:
+    #: measured on the mocap renders and the DeepMimic walks (``process --online``), hip+knee +0.01 to +0.05 deg.
+    search_after_output: bool = False
     #: Offline, on a pass after a turn, keep the build, height scale and factors the first pass found (only the
     #: pass's key instants are searched) instead of searching them again from their priors.
     amortise_passes: bool = True

@@ -141,12 +141,15 @@ class GaitFitter:
             return out + rel.expire_before_key_frames()
         # A frame shed upstream under overload costs no search time either: the searches wait for the next frame.
         search = not rel.searches_wait(self.tuner.pass_searched) and fr.reason != 'shed'
-        budget = c.search_budget
-        if search:  # the key frames' records and placement searches first: the frames released now stand on them
+        after, budget = False, c.search_budget
+        if search and not c.search_after_output:
+            self._prepare()
+            self._run(budget)
+        elif search:  # the key frames' records and placement searches first: the frames released now stand on them
             self._prepare()
             spent = self.scheduler.run(budget, below=KEY_INSTANTS)
             budget = budget - spent if budget > 0 else 0
-            search = budget != 0 or c.search_budget <= 0
+            after = budget != 0 or c.search_budget <= 0
         rel.hold(fr)
         if not rel.warming_up():  # (else the first key frame's searches are still running: hold)
             busy = self.scheduler.pending(below=FACTORS) or self.tuner.first_search_pending
@@ -155,9 +158,9 @@ class GaitFitter:
                     self.tuner.queue_full_search()  # an overflow: the factors searched over what is held so far
                     self._run(0)
                 out.append(self._fit(f))
-        # The key instants and factors come after the frames the step releases, so that they do not delay them: a
-        # search that ends in this step applies from the next frame on.
-        if search:
+        # With search_after_output the key instants and factors come after the frames the step releases, so that
+        # they do not delay them: a search that ends in this step applies from the next frame on.
+        if after:
             self._run(budget)
         return out
 

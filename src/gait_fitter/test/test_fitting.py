@@ -619,11 +619,13 @@ def test_refined_release_waits_for_the_next_key_frame_only():
             assert r.timing == TIMING_BETWEEN
 
 
-def test_a_step_fits_its_frames_before_it_spends_renders_on_the_factor_search():
-    """Live, the factor search's renders of a step come after the frames the step releases (they do not delay
-    them): no factor evaluation happens between a step's start and the fit of a frame it releases."""
+@pytest.mark.parametrize('after', [True, False])
+def test_with_search_after_output_a_step_fits_its_frames_before_the_factor_search(after):
+    """``search_after_output``: the factor search's renders of a step come after the frames the step releases
+    (they do not delay them): no factor evaluation happens between a step's start and the fit of a frame it
+    releases. Without it (the default) they come before."""
     walk, masks = _walk(n_frames=90, kappa=1.1)
-    fitter = GaitFitter(_config(walk, hold_for_first_search=False, search_budget=16), CAM)
+    fitter = GaitFitter(_config(walk, hold_for_first_search=False, search_budget=16, search_after_output=after), CAM)
     evals = ('knee_evals', 'arm_evals', 'width_evals')
     at_fit, fit = [], fitter._fit
 
@@ -631,13 +633,14 @@ def test_a_step_fits_its_frames_before_it_spends_renders_on_the_factor_search():
         at_fit.append(tuple(fitter.stats[k] for k in evals))
         return fit(fr)
     fitter._fit = spy
-    moved = 0
+    moved = before = 0
     for inp in _inputs(walk, masks):
         start, at_fit[:] = tuple(fitter.stats[k] for k in evals), []
         fitter.step(inp)
-        assert all(a == start for a in at_fit), (inp.index, start, at_fit)
+        before += any(a != start for a in at_fit)
         moved += tuple(fitter.stats[k] for k in evals) != start
-    assert moved > 5  # the factor search ran over several steps (within their budget), after their frames
+    assert moved > 5  # the factor search ran over several steps (within their budget)
+    assert (before == 0) if after else (before >= moved - 1), (before, moved)
 
 
 def test_a_shed_frame_costs_no_search_renders():
