@@ -175,7 +175,7 @@ class FitterConfig:
     #: Live, spend a step's key-instant and factor search renders after fitting the frames it releases (the
     #: placement searches still before them), so that the searches do not delay those frames' outputs by up to
     #: ``search_budget`` renders; a search that ends in a step then applies from the next frame on. Off by default:
-    #: measured on the mocap renders and the DeepMimic walks (``process --online``), hip+knee +0.01 to +0.05 deg.
+    #: measured with ``process --online``, hip+knee +0.01 to +0.03 deg on the mocap renders (DeepMimic: up to +0.1).
     search_after_output: bool = False
     #: Offline, on a pass after a turn, keep the build, height scale and factors the first pass found (only the
     #: pass's key instants are searched) instead of searching them again from their priors.
