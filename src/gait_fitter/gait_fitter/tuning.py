@@ -309,7 +309,7 @@ class Tuner:
                 if whole:
                     frames = [(f, self.timeline.timing(f.stamp, pl.heading())) for f, _ in frames]
                 x, sd = yield from self._posterior_search(frames, spans, confidence=last and full and c.factor_confidence,
-                                                          width=c.tune_width and not (c.tune_shape and c.release == 'end'),
+                                                          width=c.tune_width and not shape,
                                                           lean=shape and c.tune_trunk_lean, arms=last)
                 p.width, p.knee, p.shoulder, p.elbow = x['width'], x['knee'], x['shoulder'], x['elbow']
                 p.shoulder_offset, p.hip_offset, p.knee_offset = x['shoulder_offset'], x['hip_offset'], x['knee_offset']
