@@ -177,9 +177,11 @@ class FitterConfig:
     #: ``search_budget`` renders; a search that ends in a step then applies from the next frame on. Off by default:
     #: measured with ``process --online``, hip+knee +0.01 to +0.03 deg on the mocap renders (DeepMimic: up to +0.1).
     search_after_output: bool = False
-    #: Offline, on a pass after a turn, keep the build, height scale and factors the first pass found (only the
-    #: pass's key instants are searched) instead of searching them again from their priors.
-    amortise_passes: bool = True
+    #: Offline, on a pass after a turn, keep the build, height scale and factors the first pass found (the pass's
+    #: searches wait for its end, then only its key instants and placement are searched) instead of searching them
+    #: again. Off by default: on the mocap renders played there and back (``python -m gait_eval.bench_passes``) it
+    #: saved 16-33 % of the renders and cost 0.4 deg of hip+knee on the way back (mean of four walks).
+    amortise_passes: bool = False
     #: Use every n-th eligible buffered frame in the factor search.
     search_subsample: int = ranged(2, 1)
     #: At most this many frames in the factor search: the most recent ones live (6: each online refinement

@@ -140,7 +140,7 @@ class GaitFitter:
             rel.hold(fr)
             return out + rel.expire_before_key_frames()
         # A frame shed upstream under overload costs no search time either: the searches wait for the next frame.
-        search = not rel.searches_wait(self.tuner.pass_searched) and fr.reason != 'shed'
+        search = not rel.searches_wait(self.tuner.searches_done) and fr.reason != 'shed'
         after, budget = False, c.search_budget
         if search and not c.search_after_output:
             self._prepare()
@@ -285,7 +285,7 @@ class GaitFitter:
                 return  # the assignment search applies the rest when it ends
         new_kf, tl.new_key_frame = tl.new_key_frame, False
         self.placement.update_key_frames(yaw)
-        if c.release != 'end' or tu.pass_searched:  # offline the key instants follow the pass's factor search
+        if c.release != 'end' or tu.searches_done:  # offline the key instants follow the factor search
             tu.refine_key_instants(redo=False)
         if tu.enabled and c.release != 'end' and (new_kf or not tu.searched) and (c.refine_online or not tu.searched):
             tu.request_factor_search(new_kf)

@@ -98,6 +98,13 @@ class Tuner:
         """The scheduler dropped every search."""
         self._factor_queued = self._factor_wanted = self._assign_queued = False
 
+    @property
+    def searches_done(self) -> bool:
+        """The factor search offline searches wait for has ended: the pass's own with ``amortise_passes`` (a later
+        pass's searches wait for its end, as the first pass's do), else any (a later pass's searches run as its
+        frames come, with the factors of the passes before)."""
+        return self.pass_searched if self.config.amortise_passes else self.searched
+
     def new_pass(self) -> None:
         self.legs_assigned = False
         self.pass_searched = False
@@ -151,11 +158,11 @@ class Tuner:
         update and search loop); where the first key frame's leg assignments tied (:meth:`assignment_tied`), again
         under the other assignment, keeping the one whose tuned model scores the higher :meth:`search_score`.
 
-        On a pass after a turn (``amortise_passes``) the person's build, height scale and factors are those the
-        first pass found, and only the pass's own key instants are searched: the searches' cost is paid once per
-        walker, not once per pass. (Searching each pass again from the priors, ``amortise_passes`` false, cost 2.1
-        times the renders on the bundled walk looped 16 times, and its factors wandered pass after pass: hip+knee
-        4.3 deg against 2.2.)"""
+        With ``amortise_passes`` (off by default), a pass after a turn keeps the build, height scale and factors the
+        first pass found, and only its own key instants are searched: the searches' cost is paid once per walker,
+        not once per pass. Measured on the mocap renders played there and back (``gait_eval.bench_passes``) it took
+        16-33 % fewer renders and hip+knee on the way back 0.4 deg worse on the mean (-0.2 to +1.2 by walk): a
+        first pass's error is carried into every later one."""
         if self.config.amortise_passes and self.timeline.turns and self.searched:
             self.pass_searched = True
             self.refine_key_instants(redo=True)
@@ -288,7 +295,7 @@ class Tuner:
         values; each factor's span shrinks to ``3 x`` its last change (at least ``refine_span_min``).
         """
         c, pl, p = self.config, self.placement, self.person
-        first, first_of_pass = not self.searched, not self.pass_searched
+        first = not self.searched
         try:
             frames = self.search_frames()
             if not frames:
@@ -321,7 +328,7 @@ class Tuner:
             if sd is not None:
                 p.factor_sd = sd
             self.searched = self.pass_searched = True
-            if first or (first_of_pass and c.release == 'end'):
+            if first:
                 self.refine_key_instants(redo=True)
         finally:
             self._factor_queued = False

@@ -572,9 +572,9 @@ def test_a_turn_starts_a_new_pass_offline():
 
 
 def test_later_passes_keep_the_person_and_cost_fewer_renders_offline():
-    """Offline, a pass after a turn keeps the build and factors of the first (``amortise_passes``): one factor
-    search in all, fewer renders than searching each pass again, each pass's key instants still refined, and the way
-    back fitted as well as the way there."""
+    """Offline with ``amortise_passes``, a pass after a turn keeps the build and factors of the first: one factor
+    search in all, fewer renders than searching each pass again (the default), each pass's key instants still
+    refined, and the way back fitted as well as the way there."""
     walk, masks, turns = _folded_walk()
     out = {}
     for amortise in (True, False):
@@ -587,7 +587,7 @@ def test_later_passes_keep_the_person_and_cost_fewer_renders_offline():
     (st, ious), (st0, ious0) = out[True], out[False]
     assert st['searches'] == 1 and st0['searches'] == 3
     assert st['renders'] < 0.8 * st0['renders'], (st['renders'], st0['renders'])
-    assert st['time_evals'] == st0['time_evals'] > 0  # each pass's key instants are refined
+    assert st['time_evals'] > 0 and st0['time_evals'] > 0  # each pass's key instants are refined
     assert min(ious) > 0.85, ious
     assert max(abs(q - ious[0]) for q in ious) < 0.03, ious  # later passes fitted as well as the first
     assert ious0[0] == ious[0]  # the first pass is the same either way
