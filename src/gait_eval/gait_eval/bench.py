@@ -1371,7 +1371,7 @@ def target_rows(plan, inputs, offline, analyses, mpa, live) -> list[str]:
         if len(fin) > 1 and min(fin[1:]) < 0.8 * fin[0]:
             per += (f' (caution: the fit does not hold across passes: mean RQI {fin[0]:.2f} in the first, down to '
                     f'{min(fin[1:]):.2f} in later ones, so the longer runs time a failing fit)')
-        # At most linear: the searches of a pass after the first are amortised, so the cost a frame may fall.
+        # At most linear: a pass after the first keeps the build found before, so the cost a frame may fall.
         rows.append(['cost grows at most linearly with sequence length (CPU ~ frames^k, k <= 1.05)',
                      f'{per}; CPU ~ frames^{slope:.2f}',
                      f'last/first ms per frame {pts[-1][2] / pts[0][2]:.2f}x', verdict(slope <= 1.05)])

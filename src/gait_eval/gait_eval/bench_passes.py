@@ -1,9 +1,9 @@
-"""Passes on real mocap: `python -m gait_eval.bench_passes [--data DIR] [--work DIR] [--walks A,B] [-p K=V ...]`.
+"""Passes on real mocap: `python -m gait_eval.bench_passes [--data DIR] [--work DIR] [--walks A,B] [--modes M,N] [-p K=V ...]`.
 
 Each walk of ``DATA/mocap_renders`` (real mocap of other people, drawn by someone else's renderer) is imported
 and then played there and back: the frames as they are, then the same frames mirrored left-right (the walker
 comes back the other way, with the camera's principal point mirrored too), stamps continuing. The fitter sees a
-turn between the two passes. ``process`` runs on it with ``amortise_passes`` on and off (each with the ``-p``
+turn between the two passes. ``process`` runs on it under each ``later_passes`` mode (each with the ``-p``
 overrides), and the hip+knee RMSE of each pass against the walk's own joint angles is reported (the mirrored
 pass's left and right swap; each pass is scored under the better of the two labellings, as the other benches do),
 with the fitter's renders and CPU seconds. Figures only; needs the shared data (exits 0 saying so without it).
@@ -18,6 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
+#: The fitter's ``later_passes`` modes compared.
+MODES = ('search', 'factors', 'keep')
 #: Topics of an imported walk that are mirrored for the way back.
 IMAGE_TOPICS = ('/camera/image_raw', '/camera/mask')
 INFO_TOPIC = '/camera/camera_info'
@@ -99,9 +101,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--data', default=None, help='the shared data (default: $GAIT_DATA, else ../shared/data)')
     ap.add_argument('--work', default='out/bench_passes', help='imported and there-and-back bags, outputs')
     ap.add_argument('--walks', default='', help='comma-separated names of the walks to run (default: all)')
+    ap.add_argument('--modes', default=','.join(MODES), help=f'comma-separated later_passes modes (default: {",".join(MODES)})')
     ap.add_argument('-p', '--param', action='append', default=[], metavar='KEY=VALUE',
                     help='a fitter parameter override for both runs (repeatable)')
     args = ap.parse_args(argv)
+    modes = [m for m in args.modes.split(',') if m]
+    if not modes or any(m not in MODES for m in modes):
+        ap.error(f'--modes: each of {", ".join(MODES)}, got {args.modes!r}')
     data = data_root(args.data)
     seqs, _ = bench_fitting.find_sequences(data)
     seqs = [s for s in seqs if s.group == 'mocap' and s.has_angles]
@@ -117,23 +123,23 @@ def main(argv: list[str] | None = None) -> int:
             ap.error(f'-p wants KEY=VALUE, got {kv!r}')
         base.setdefault('gait_fitter', {})[key] = yaml.safe_load(value)
     work = Path(args.work)
-    print('| walk | frames a way | amortise_passes | hip+knee there / back (deg) | renders | CPU s |')
+    print('| walk | frames a way | later_passes | hip+knee there / back (deg) | renders | CPU s |')
     print('|---|---|---|---|---|---|')
     for s in seqs:
         prep = bench_fitting.prepare(s, work)
         both = work / s.name / 'there_and_back'
         n = there_and_back(Path(prep['in_bag']), both)
         truth = fit_score.load_ground_truth(Path(prep['folder']) / 'gt.json').angles
-        for amortise in (True, False):
+        for mode in modes:
             params = {k: dict(v) for k, v in base.items()}
-            params.setdefault('gait_fitter', {})['amortise_passes'] = amortise
-            out = work / s.name / f'out-amortise-{int(amortise)}'
+            params.setdefault('gait_fitter', {})['later_passes'] = mode
+            out = work / s.name / f'out-{mode}'
             c0 = time.process_time()
             summary, _ = process_bag(both, out, params=params, overwrite=True)
             cpu = time.process_time() - c0
             e = pass_errors(fit_score.read_output(out).poses, truth, n)
             renders = summary.fitter_renders[0] if summary.fitter_renders else 0
-            print(f'| {s.name} | {n} | {amortise} | {e[0]:.2f} / {e[1]:.2f} | {renders} | {cpu:.1f} |', flush=True)
+            print(f'| {s.name} | {n} | {mode} | {e[0]:.2f} / {e[1]:.2f} | {renders} | {cpu:.1f} |', flush=True)
     return 0
 
 

@@ -177,11 +177,12 @@ class FitterConfig:
     #: ``search_budget`` renders; a search that ends in a step then applies from the next frame on. Off by default:
     #: measured with ``process --online``, hip+knee +0.01 to +0.03 deg on the mocap renders (DeepMimic: up to +0.1).
     search_after_output: bool = False
-    #: Offline, on a pass after a turn, keep the build, height scale and factors the first pass found (the pass's
-    #: searches wait for its end, then only its key instants and placement are searched) instead of searching them
-    #: again. Off by default: on the mocap renders played there and back (``python -m gait_eval.bench_passes``) it
-    #: saved 16-33 % of the renders and cost 0.4 deg of hip+knee on the way back (mean of four walks).
-    amortise_passes: bool = False
+    #: Offline, what a pass after a turn searches again: 'search' everything, as the first pass (the height scale,
+    #: the build and the factors from their priors); 'factors' the factors only, the height scale and the build
+    #: kept from the passes before; 'keep' only its key instants and placement, everything else kept (its searches
+    #: wait for the pass's end, as the first pass's do). Measured on the mocap renders played there and back
+    #: (``python -m gait_eval.bench_passes``): see ``docs/profiling.md``.
+    later_passes: str = choice('factors', ('search', 'factors', 'keep'))
     #: Use every n-th eligible buffered frame in the factor search.
     search_subsample: int = ranged(2, 1)
     #: At most this many frames in the factor search: the most recent ones live (6: each online refinement

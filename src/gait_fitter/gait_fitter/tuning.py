@@ -100,10 +100,10 @@ class Tuner:
 
     @property
     def searches_done(self) -> bool:
-        """The factor search offline searches wait for has ended: the pass's own with ``amortise_passes`` (a later
-        pass's searches wait for its end, as the first pass's do), else any (a later pass's searches run as its
-        frames come, with the factors of the passes before)."""
-        return self.pass_searched if self.config.amortise_passes else self.searched
+        """The factor search offline searches wait for has ended: the pass's own with ``later_passes: keep`` (a
+        later pass's searches wait for its end, as the first pass's do), else any (a later pass's searches run as
+        its frames come, with the factors of the passes before)."""
+        return self.pass_searched if self.config.later_passes == 'keep' else self.searched
 
     def new_pass(self) -> None:
         self.legs_assigned = False
@@ -158,24 +158,26 @@ class Tuner:
         update and search loop); where the first key frame's leg assignments tied (:meth:`assignment_tied`), again
         under the other assignment, keeping the one whose tuned model scores the higher :meth:`search_score`.
 
-        With ``amortise_passes`` (off by default), a pass after a turn keeps the build, height scale and factors the
-        first pass found, and only its own key instants are searched: the searches' cost is paid once per walker,
-        not once per pass. Measured on the mocap renders played there and back (``gait_eval.bench_passes``) it took
-        16-33 % fewer renders and hip+knee on the way back 0.4 deg worse on the mean (-0.2 to +1.2 by walk): a
-        first pass's error is carried into every later one."""
-        if self.config.amortise_passes and self.timeline.turns and self.searched:
+        A pass after a turn (``later_passes``) searches everything again ('search', the default), only the factors
+        with the build and height scale of the passes before ('factors'), or only its own key instants, keeping the
+        factors too ('keep'): fewer renders, but a first pass's error is carried into the later ones
+        (``docs/profiling.md`` has the figures of ``gait_eval.bench_passes``)."""
+        later = bool(self.timeline.turns) and self.searched
+        mode = self.config.later_passes if later else 'search'
+        if mode == 'keep':
             self.pass_searched = True
             self.refine_key_instants(redo=True)
             settle()
             return
-        self.queue_full_search()
+        build = mode == 'search'
+        self.queue_full_search(build=build)
         settle()
         if not self.assignment_tied():
             return
         q = self.search_score()
         first = self.other_assignment()
         settle()  # the key frames' feet and steps under the other assignment
-        self.queue_full_search()
+        self.queue_full_search(build=build)
         settle()
         self.refine_key_instants(redo=True)
         settle()
@@ -267,9 +269,10 @@ class Tuner:
             self._factor_queued = True
             self.scheduler.queue(FACTORS, self._factor_job(full=not self.searched))
 
-    def queue_full_search(self) -> None:
-        """Queue a search of the factors over their whole brackets (the whole-sequence search offline)."""
-        self.scheduler.queue(FACTORS, self._factor_job(full=True))
+    def queue_full_search(self, *, build: bool = True) -> None:
+        """Queue a search of the factors over their whole brackets (the whole-sequence search offline; with
+        ``build`` false the height scale and the build stay as they are)."""
+        self.scheduler.queue(FACTORS, self._factor_job(full=True, build=build))
 
     def search_frames(self) -> list[tuple[Frame, Timing]]:
         """The frames a factor search scores, with their timings: spread over the sequence offline
@@ -288,8 +291,9 @@ class Tuner:
             cand = cand[::-1][::c.search_subsample][:c.search_max_frames][::-1]
         return [(f, tl.timing(f.stamp, self.placement.heading())) for f in cand]
 
-    def _factor_job(self, *, full: bool) -> Job:
-        """The factor search (a queued search): offline height scale and build, then the posterior stages.
+    def _factor_job(self, *, full: bool, build: bool = True) -> Job:
+        """The factor search (a queued search): offline height scale and build (unless ``build`` is false), then
+        the posterior stages.
 
         The factors apply when it ends. Later (online) refinements search within +-span of the current
         values; each factor's span shrinks to ``3 x`` its last change (at least ``refine_span_min``).
@@ -303,10 +307,10 @@ class Tuner:
             self.stats['searches'] += 1
             spans = None if full or c.refine_span <= 0 else self._spans
             whole = full and c.release == 'end'
-            if c.tune_height and c.height_span > 0 and whole:
+            if c.tune_height and c.height_span > 0 and whole and build:
                 self._height_search(frames)
             old = self._values()
-            shape = c.tune_shape and whole
+            shape = c.tune_shape and whole and build
             # The build and the angles are searched in turn, twice: the build first with the factors at their
             # prior, then again with the tuned ones (a trunk lean or a girth otherwise absorbs, at the key frames,
             # what the arms' or the legs' factors explain), and the factors again for that build.
@@ -316,7 +320,7 @@ class Tuner:
                 if whole:
                     frames = [(f, self.timeline.timing(f.stamp, pl.heading())) for f, _ in frames]
                 x, sd = yield from self._posterior_search(frames, spans, confidence=last and full and c.factor_confidence,
-                                                          width=c.tune_width and not shape,
+                                                          width=c.tune_width and not shape and build,
                                                           lean=shape and c.tune_trunk_lean, arms=last)
                 p.width, p.knee, p.shoulder, p.elbow = x['width'], x['knee'], x['shoulder'], x['elbow']
                 p.shoulder_offset, p.hip_offset, p.knee_offset = x['shoulder_offset'], x['hip_offset'], x['knee_offset']

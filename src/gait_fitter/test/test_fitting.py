@@ -571,26 +571,32 @@ def test_a_turn_starts_a_new_pass_offline():
     assert ious0[1] < 0.6, ious0
 
 
-def test_later_passes_keep_the_person_and_cost_fewer_renders_offline():
-    """Offline with ``amortise_passes``, a pass after a turn keeps the build and factors of the first: one factor
-    search in all, fewer renders than searching each pass again (the default), each pass's key instants still
-    refined, and the way back fitted as well as the way there."""
+def test_later_passes_search_again_what_later_passes_says_offline():
+    """Offline, a pass after a turn searches everything again (``later_passes: search``, the default), the factors
+    only with the build of the first pass (``factors``), or only its key instants (``keep``): one factor search in
+    all with ``keep``, one a pass otherwise; the build and height searched once with ``factors`` and ``keep``;
+    renders falling in that order; each pass's key instants refined; the way back fitted as well as the way there,
+    and the first pass the same whatever comes after it."""
     walk, masks, turns = _folded_walk()
     out = {}
-    for amortise in (True, False):
+    for mode in ('search', 'factors', 'keep'):
         fitter = GaitFitter(_config(walk, release='end', search_budget=0, hold_max_frames=300, window_frames=300,
                                     hold_for_first_search=False, key_frame_time_range_s=0.06,
-                                    amortise_passes=amortise), CAM)
+                                    later_passes=mode), CAM)
         res = _run(fitter, _inputs(walk, masks))
         assert fitter.turns == 2
-        out[amortise] = (dict(fitter.stats), _pass_ious(res, masks, turns))
-    (st, ious), (st0, ious0) = out[True], out[False]
-    assert st['searches'] == 1 and st0['searches'] == 3
+        out[mode] = (dict(fitter.stats), _pass_ious(res, masks, turns))
+    (st0, ious0), (stf, iousf), (st, ious) = out['search'], out['factors'], out['keep']
+    assert st0['searches'] == stf['searches'] == 3 and st['searches'] == 1
+    assert stf['height_evals'] == st['height_evals'] and 0 < st['height_evals'] < st0['height_evals']
+    assert stf['width_evals'] == st['width_evals'] and 0 < st['width_evals'] < st0['width_evals']
     assert st['renders'] < 0.8 * st0['renders'], (st['renders'], st0['renders'])
-    assert st['time_evals'] > 0 and st0['time_evals'] > 0  # each pass's key instants are refined
-    assert min(ious) > 0.85, ious
-    assert max(abs(q - ious[0]) for q in ious) < 0.03, ious  # later passes fitted as well as the first
-    assert ious0[0] == ious[0]  # the first pass is the same either way
+    assert st['renders'] < stf['renders'] < st0['renders'], (st['renders'], stf['renders'], st0['renders'])
+    for s_, q in ((st0, ious0), (stf, iousf), (st, ious)):
+        assert s_['time_evals'] > 0  # each pass's key instants are refined
+        assert min(q) > 0.85, q
+        assert max(abs(x - q[0]) for x in q) < 0.03, q  # later passes fitted as well as the first
+    assert ious0[0] == iousf[0] == ious[0]  # the first pass is the same either way
 
 
 def test_refined_release_waits_for_the_next_key_frame_only():
