@@ -90,11 +90,10 @@ def pass_errors(poses: dict[int, np.ndarray], truth: np.ndarray, n: int) -> list
 
 
 def main(argv: list[str] | None = None) -> int:
-    import yaml
-
     from gait_bringup.pipeline import load_params
     from gait_bringup.process import process_bag
     from gait_eval import bench_fitting, fit_score
+    from gait_eval.bench_stages import with_fitter_overrides
     from gait_eval.paths import data_root
 
     ap = argparse.ArgumentParser(prog='bench_passes', description=__doc__.splitlines()[0])
@@ -116,12 +115,7 @@ def main(argv: list[str] | None = None) -> int:
     if not seqs:
         print(f'no mocap_renders walks under {data}: nothing to measure')
         return 0
-    base = load_params()
-    for kv in args.param:
-        key, sep, value = kv.partition('=')
-        if not sep:
-            ap.error(f'-p wants KEY=VALUE, got {kv!r}')
-        base.setdefault('gait_fitter', {})[key] = yaml.safe_load(value)
+    base = with_fitter_overrides(load_params(), args.param, ap)
     work = Path(args.work)
     print('| walk | frames a way | later_passes | hip+knee there / back (deg) | renders | CPU s |')
     print('|---|---|---|---|---|---|')

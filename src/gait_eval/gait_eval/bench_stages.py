@@ -72,10 +72,21 @@ class Timers:
         self.calls.clear()
 
 
+def with_fitter_overrides(params: dict, pairs: list[str], ap: argparse.ArgumentParser) -> dict:
+    """``params`` (node parameters by node) with each ``KEY=VALUE`` of ``pairs`` (YAML values) set on the fitter;
+    a pair without ``=`` is refused through ``ap``."""
+    import yaml
+
+    for kv in pairs:
+        key, sep, value = kv.partition('=')
+        if not sep:
+            ap.error(f'-p wants KEY=VALUE, got {kv!r}')
+        params.setdefault('gait_fitter', {})[key] = yaml.safe_load(value)
+    return params
+
+
 def main(argv: list[str] | None = None) -> int:
     import importlib
-
-    import yaml
 
     from gait_bringup.pipeline import load_params
     from gait_bringup.process import process_bag
@@ -86,12 +97,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('-p', '--param', action='append', default=[], metavar='KEY=VALUE',
                     help='a fitter parameter override (repeatable)')
     args = ap.parse_args(argv)
-    params = load_params()
-    for kv in args.param:
-        key, sep, value = kv.partition('=')
-        if not sep:
-            ap.error(f'-p wants KEY=VALUE, got {kv!r}')
-        params.setdefault('gait_fitter', {})[key] = yaml.safe_load(value)
+    params = with_fitter_overrides(load_params(), args.param, ap)
     timers = Timers()
     for mod, cls, name in TIMED:
         timers.wrap(getattr(importlib.import_module(mod), cls), name)
