@@ -39,12 +39,12 @@ def _inset_packed(V: np.ndarray, sizes: np.ndarray, d: float) -> tuple[np.ndarra
     Returns the moved vertices and a per-polygon flag: a polygon thinner than ``2 d`` collapses (no pixel
     centre inside it) and is flagged False.
     """
-    first = np.cumsum(sizes) - sizes
-    start = np.repeat(first, sizes)
-    n = np.repeat(sizes, sizes)
-    local = np.arange(len(V)) - start
-    nxt = start + (local + 1) % n
-    prv = start + (local - 1) % n
+    ends = np.cumsum(sizes)
+    first = ends - sizes
+    nxt = np.arange(1, len(V) + 1)  # the next vertex of the same polygon, and the one before
+    nxt[ends - 1] = first
+    prv = np.arange(-1, len(V) - 1)
+    prv[first] = ends - 1
     x, y = V[:, 0], V[:, 1]
     cross = x * y[nxt] - y * x[nxt]
     area2 = np.add.reduceat(cross, first)
@@ -256,9 +256,12 @@ class SilhouetteRenderer:
         """
         uv, z = self.project(pose)
         ok = z > MIN_DEPTH_M
-        if not ok.any():
+        if ok.all():
+            u, v = uv[..., 0], uv[..., 1]
+        elif ok.any():
+            u, v = uv[..., 0][ok], uv[..., 1][ok]
+        else:
             return np.zeros((1, 1), bool), 0, 0
-        u, v = uv[..., 0][ok], uv[..., 1][ok]
         x0, y0 = int(np.floor(u.min())) - margin_px, int(np.floor(v.min())) - margin_px
         w, h = max(1, int(np.ceil(u.max())) + margin_px - x0), max(1, int(np.ceil(v.max())) + margin_px - y0)
         img = np.zeros((h, w), np.uint8)
