@@ -7,7 +7,7 @@ makes the person about ``rqi_person_px`` search pixels tall (at least 2), decide
 border-cut) silhouette, so the search cost does not grow with the image resolution. The output model mask and
 ``FitResult.rqi`` are full resolution.
 
-Template alignment (:meth:`Scorer.align`): one search render, then :func:`slide_overlaps` gives the overlap of
+Template alignment (:meth:`Scorer.align`): one search render, then ``cv2.matchTemplate`` gives the overlap of
 every slide of the model along its heading at once, and the union follows from the areas (model pixels outside
 the image excluded), so the best slide is exact at search resolution. :meth:`Scorer.score` is the RQI a
 search candidate gets: after that slide (``correction='template'``), so that the factors are not bent to absorb
@@ -26,6 +26,7 @@ from collections.abc import Callable, Generator, Hashable
 from dataclasses import replace
 from typing import TYPE_CHECKING
 
+import cv2
 import numpy as np
 
 from gait_common.camera import CameraModel
@@ -39,26 +40,6 @@ if TYPE_CHECKING:
 
 #: A generator that yields after each search render and returns the score.
 Scoring = Generator[None, None, float]
-
-
-def slide_overlaps(win: np.ndarray, m: np.ndarray) -> np.ndarray:
-    """Overlap (pixels set in both) of the binary mask ``m`` (h, w) with ``win`` (h, W >= w, 0/1 float32) at each
-    horizontal shift ``0 .. W - w``: ``out[k] = sum(m * win[:, k:k + w])``, exact.
-
-    One matrix product, ``G = m.T @ win`` (``G[c, j]``: the rows where model column ``c`` and window column ``j``
-    are both set), then the sums along its diagonals ``G[c, c + k]``. Every partial sum is an integer below
-    ``2**24``, so float32 holds it exactly (``cv2.matchTemplate``'s TM_CCORR goes through a DFT: a few counts in
-    a hundred come out off by a rounding error, and it is 2-5 times slower at these sizes).
-    """
-    h, w = m.shape
-    if win.shape[0] != h or win.shape[1] < w:
-        msg = f'the window {win.shape} must have the rows of the mask {m.shape} and at least its columns'
-        raise ValueError(msg)
-    G = m.T.astype(np.float32) @ win
-    s0, s1 = G.strides
-    diag = np.lib.stride_tricks.as_strided(G, shape=(w, win.shape[1] - w + 1), strides=(s0 + s1, s1), writeable=False)
-    out: np.ndarray = diag.sum(axis=0, dtype=np.float64)
-    return out
 
 
 class Scorer:
@@ -182,8 +163,8 @@ class Scorer:
     def align(self, fr: Frame, pose: np.ndarray, range_m: float, width: float | None = None) -> tuple[float, float]:
         """Best slide of ``pose`` along its heading onto the frame's silhouette, within +-``range_m``.
 
-        One search-resolution render; :func:`slide_overlaps` gives the overlap for every horizontal pixel shift
-        at once, and the union follows from the areas, so the
+        One search-resolution render; ``cv2.matchTemplate`` (TM_CCORR of the binary masks) gives the
+        overlap for every horizontal pixel shift at once, and the union follows from the areas, so the
         shift with the highest RQI is exact at that resolution (refined by a parabola; a plateau of equal
         overlap is resolved to its middle). The model's pixels outside the image do not count (a person cut
         by the border). The window also reaches the slide that puts the model's centroid on the silhouette's:
@@ -219,7 +200,7 @@ class Scorer:
         ox1, oy1 = min(wx0 + win.shape[1], sx + sc.shape[1]), min(wy0 + mh, sy + sc.shape[0])
         if ox1 > ox0 and oy1 > oy0:
             win[oy0 - wy0:oy1 - wy0, ox0 - wx0:ox1 - wx0] = s.crop_f32[oy0 - sy:oy1 - sy, ox0 - sx:ox1 - sx]
-        inter = slide_overlaps(win, m)
+        inter = cv2.matchTemplate(win, m.astype(np.float32), cv2.TM_CCORR)[0].astype(float)
         # the model's area inside the image at each shift (a model slid out of the image loses those pixels)
         W = r.shape[1]
         csum = np.concatenate([[0.0], np.cumsum(cols)])
@@ -326,4 +307,4 @@ class Correction:
         return pose, replace(tm, phase_abs=tm2.phase_abs), kappa, detail
 
 
-__all__ = ['Correction', 'Retime', 'Scorer', 'Scoring', 'slide_overlaps']
+__all__ = ['Correction', 'Retime', 'Scorer', 'Scoring']

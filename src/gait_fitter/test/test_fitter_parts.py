@@ -25,7 +25,7 @@ from gait_fitter.person import Person
 from gait_fitter.placement import Placement
 from gait_fitter.release import AtEnd, NextKeyFrame, ReleasePolicy, release_policy
 from gait_fitter.scheduler import FACTORS, KEY_INSTANTS, PLACEMENT, Scheduler
-from gait_fitter.scoring import Scorer, slide_overlaps
+from gait_fitter.scoring import Scorer
 from gait_fitter.timeline import Timeline
 
 NS = 1_000_000_000
@@ -245,22 +245,3 @@ def test_heading_from_the_footprint_progression_and_soles_behind_the_footprint_p
     b = pl.person.body
     sole = pl.footprint_sole(fp, 0.0)
     assert sole == pytest.approx([2.0 - (0.5 * b.foot_length_m - b.heel_m), 5.0])
-
-
-def test_slide_overlaps_are_the_exact_pixel_counts_at_every_shift():
-    """Against a direct count at every shift: random masks, a solid block, a window as wide as the mask (one
-    shift), an empty mask; a window of other rows or narrower than the mask is refused."""
-    rng = np.random.default_rng(3)
-    cases = [((rng.random((h, w)) < 0.6), (rng.random((h, w + extra)) < 0.5).astype(np.float32))
-             for h, w, extra in ((82, 30, 40), (7, 3, 0), (120, 55, 81))]
-    cases.append((np.ones((50, 20), bool), np.ones((50, 60), np.float32)))
-    cases.append((np.zeros((10, 4), bool), np.ones((10, 9), np.float32)))
-    for m, win in cases:
-        w = m.shape[1]
-        want = [int(np.count_nonzero(m & (win[:, k:k + w] > 0))) for k in range(win.shape[1] - w + 1)]
-        got = slide_overlaps(win, m)
-        assert got.dtype == np.float64 and got.tolist() == want
-    with pytest.raises(ValueError, match='rows'):
-        slide_overlaps(np.zeros((5, 9), np.float32), np.ones((6, 4), bool))
-    with pytest.raises(ValueError, match='columns'):
-        slide_overlaps(np.zeros((6, 3), np.float32), np.ones((6, 4), bool))
