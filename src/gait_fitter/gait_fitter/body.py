@@ -367,52 +367,49 @@ class BodyShape:
         neck, head = r['neck'], r['head']
         heel = 0.22 * r['foot_length']
         ankle = r['ankle']
-        sq = Superquadric
         pelvis_lo, pelvis_hi = -0.035 * H, 0.10 * H
         thorax_lo, thorax_hi = pelvis_hi - 0.01 * H, torso + 0.025 * H
-        parts = [
-            Part('head', 'torso', sq(0.055 * H, head / 2, 0.045 * H, 1.0, 1.0, 0.0, 0.0),
-                 (0.0, 0.0, torso + neck + head / 2)),
-            Part('neck', 'torso', sq(0.030 * H, 0.6 * neck + 0.01 * H, 0.028 * H, 1.0, 0.5),
-                 (0.0, 0.0, torso + neck / 2 + 0.01 * H)),
-            Part('thorax', 'torso', sq(0.062 * H, (thorax_hi - thorax_lo) / 2, r['shoulder_width'] / 2 - 0.01 * H,
-                                       0.8, 0.5, 0.1, 0.12),
-                 (0.0, 0.0, (thorax_lo + thorax_hi) / 2)),
-            Part('pelvis', 'torso', sq(0.058 * H, (pelvis_hi - pelvis_lo) / 2, r['hip_width'] / 2, 0.8, 0.6, -0.05, -0.05),
-                 (0.0, 0.0, (pelvis_lo + pelvis_hi) / 2)),
-        ]
         ua, fa, hd = r['upper_arm'], r['forearm'], r['hand']
         th, sh = r['thigh'], r['shank']
-        for side in ('l', 'r'):
-            parts.append(Part(f'{side}_upper_arm', f'{side}_upper_arm',
-                              sq(arm_r, ua / 2 + 0.01 * H, arm_r, 1.0, 0.6, 0.15, 0.15), (0.0, 0.0, -ua / 2)))
-        for side in ('l', 'r'):
-            parts.append(Part(f'{side}_forearm', f'{side}_forearm',
-                              sq(0.022 * H, fa / 2 + 0.008 * H, 0.022 * H, 1.0, 0.6, 0.25, 0.25), (0.0, 0.0, -fa / 2)))
-        for side in ('l', 'r'):
-            parts.append(Part(f'{side}_hand', f'{side}_forearm',
-                              sq(0.026 * H, hd / 2, 0.012 * H, 1.0, 0.7, 0.1, 0.1), (0.0, 0.0, -fa - hd / 2)))
-        for side in ('l', 'r'):
-            parts.append(Part(f'{side}_thigh', f'{side}_thigh',
-                              sq(0.048 * H, th / 2 + 0.015 * H, 0.045 * H, 1.0, 0.6, 0.3, 0.3), (0.0, 0.0, -th / 2)))
-        for side in ('l', 'r'):
-            parts.append(Part(f'{side}_shank', f'{side}_shank',
-                              sq(0.033 * H, sh / 2 + 0.01 * H, 0.031 * H, 1.0, 0.6, 0.3, 0.3), (0.0, 0.0, -sh / 2)))
-        for side in ('l', 'r'):
-            fl = r['foot_length']
-            parts.append(Part(f'{side}_foot', f'{side}_foot',
-                              sq(ankle * 0.5, fl / 2, r['foot_width'] / 2, 0.5, 0.4, -0.2, 0.2),
-                              (fl / 2 - heel, 0.0, -ankle * 0.5), axis='forward'))
+        fl = r['foot_length']
+        # (name, segment, superquadric a1 a2 a3 e1 e2 t1 t3, centre, axis)
+        spec: list[tuple[str, str, tuple[float, ...], tuple[float, float, float], str]] = [
+            ('head', 'torso', (0.055 * H, head / 2, 0.045 * H, 1.0, 1.0, 0.0, 0.0),
+             (0.0, 0.0, torso + neck + head / 2), 'up'),
+            ('neck', 'torso', (0.030 * H, 0.6 * neck + 0.01 * H, 0.028 * H, 1.0, 0.5, 0.0, 0.0),
+             (0.0, 0.0, torso + neck / 2 + 0.01 * H), 'up'),
+            ('thorax', 'torso', (0.062 * H, (thorax_hi - thorax_lo) / 2, r['shoulder_width'] / 2 - 0.01 * H,
+                                 0.8, 0.5, 0.1, 0.12),
+             (0.0, 0.0, (thorax_lo + thorax_hi) / 2), 'up'),
+            ('pelvis', 'torso', (0.058 * H, (pelvis_hi - pelvis_lo) / 2, r['hip_width'] / 2, 0.8, 0.6, -0.05, -0.05),
+             (0.0, 0.0, (pelvis_lo + pelvis_hi) / 2), 'up'),
+        ]
+        limbs = [
+            ('upper_arm', 'upper_arm', (arm_r, ua / 2 + 0.01 * H, arm_r, 1.0, 0.6, 0.15, 0.15), (0.0, 0.0, -ua / 2), 'up'),
+            ('forearm', 'forearm', (0.022 * H, fa / 2 + 0.008 * H, 0.022 * H, 1.0, 0.6, 0.25, 0.25),
+             (0.0, 0.0, -fa / 2), 'up'),
+            ('hand', 'forearm', (0.026 * H, hd / 2, 0.012 * H, 1.0, 0.7, 0.1, 0.1), (0.0, 0.0, -fa - hd / 2), 'up'),
+            ('thigh', 'thigh', (0.048 * H, th / 2 + 0.015 * H, 0.045 * H, 1.0, 0.6, 0.3, 0.3), (0.0, 0.0, -th / 2), 'up'),
+            ('shank', 'shank', (0.033 * H, sh / 2 + 0.01 * H, 0.031 * H, 1.0, 0.6, 0.3, 0.3), (0.0, 0.0, -sh / 2), 'up'),
+            ('foot', 'foot', (ankle * 0.5, fl / 2, r['foot_width'] / 2, 0.5, 0.4, -0.2, 0.2),
+             (fl / 2 - heel, 0.0, -ankle * 0.5), 'forward'),
+        ]
+        spec += [(f'{side}_{name}', f'{side}_{seg}', shape, centre, axis)
+                 for name, seg, shape, centre, axis in limbs for side in ('l', 'r')]
         gt, ga, gl = (float(g) for g in girth)
         group = {'thorax': gt, 'pelvis': gt, 'neck': gt}
         for side in ('l', 'r'):
             group.update({f'{side}_upper_arm': ga, f'{side}_forearm': ga, f'{side}_hand': ga,
                           f'{side}_thigh': gl, f'{side}_shank': gl})
-        if width_scale != 1.0 or (gt, ga, gl) != (1.0, 1.0, 1.0):
-            parts = [replace(p, shape=p.shape.scaled_width(width_scale * group.get(p.name, 1.0))) for p in parts]
-        if trunk_lean_rad:
-            parts = [replace(p, lean=float(trunk_lean_rad)) if p.name in ('head', 'neck', 'thorax') else p
-                     for p in parts]
+        widen = width_scale != 1.0 or (gt, ga, gl) != (1.0, 1.0, 1.0)
+        lean = float(trunk_lean_rad)
+        parts = []
+        for name, seg, (a1, a2, a3, e1, e2, t1, t3), centre, axis in spec:
+            if widen:  # depth and lateral half sizes (Superquadric.scaled_width)
+                f = width_scale * group.get(name, 1.0)
+                a1, a3 = a1 * f, a3 * f
+            parts.append(Part(name, seg, Superquadric(a1, a2, a3, e1, e2, t1, t3), centre, axis=axis,
+                              lean=lean if lean and name in ('head', 'neck', 'thorax') else 0.0))
         return cls(height_m=H, thigh_m=th, shank_m=sh, ankle_height_m=ankle, foot_length_m=r['foot_length'],
                    heel_m=heel, upper_arm_m=ua, forearm_m=fa, hand_m=hd, hip_width_m=hip_width,
                    shoulder_width_m=shoulder_width, torso_length_m=torso, neck_m=neck, head_m=head,
