@@ -158,10 +158,11 @@ class Tuner:
         update and search loop); where the first key frame's leg assignments tied (:meth:`assignment_tied`), again
         under the other assignment, keeping the one whose tuned model scores the higher :meth:`search_score`.
 
-        A pass after a turn (``later_passes``) searches everything again ('search', the default), only the factors
-        with the build and height scale of the passes before ('factors'), or only its own key instants, keeping the
-        factors too ('keep'): fewer renders, but a first pass's error is carried into the later ones
-        (``docs/profiling.md`` has the figures of ``gait_eval.bench_passes``)."""
+        A pass after a turn (``later_passes``) searches only the factors, with the build and height scale of the
+        passes before ('factors', the default: a walker's build does not change when they turn); everything again
+        ('search'); or only its own key instants, keeping the factors too ('keep': fewest renders, but a first
+        pass's error is carried into the later ones). ``docs/profiling.md`` has the figures of
+        ``gait_eval.bench_passes``."""
         later = bool(self.timeline.turns) and self.searched
         mode = self.config.later_passes if later else 'search'
         if mode == 'keep':

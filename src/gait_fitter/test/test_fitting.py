@@ -572,8 +572,8 @@ def test_a_turn_starts_a_new_pass_offline():
 
 
 def test_later_passes_search_again_what_later_passes_says_offline():
-    """Offline, a pass after a turn searches everything again (``later_passes: search``, the default), the factors
-    only with the build of the first pass (``factors``), or only its key instants (``keep``): one factor search in
+    """Offline, a pass after a turn searches everything again (``later_passes: search``), the factors only with
+    the build of the first pass (``factors``, the default), or only its key instants (``keep``): one factor search in
     all with ``keep``, one a pass otherwise; the build and height searched once with ``factors`` and ``keep``;
     renders falling in that order; each pass's key instants refined; the way back fitted as well as the way there,
     and the first pass the same whatever comes after it."""
