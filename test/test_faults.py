@@ -87,6 +87,17 @@ def _run_with_fault(walk_bag, fast_params, tmp_path, node: tuple[str, str]):
     return res, out, events, published
 
 
+def _spans(frames: list[int]) -> str:
+    """Sorted frame numbers as runs: ``[3, 4, 5, 9]`` -> ``'3-5, 9'``."""
+    runs: list[list[int]] = []
+    for f in frames:
+        if runs and f == runs[-1][1] + 1:
+            runs[-1][1] = f
+        else:
+            runs.append([f, f])
+    return ', '.join(str(a) if a == b else f'{a}-{b}' for a, b in runs) or 'none'
+
+
 def _received(out, topic: str, period: int) -> list[tuple[int, int]]:
     """(frame, wall-clock ns of receipt) of each message on ``topic``: the recorder logs receive times."""
     from rclpy.serialization import deserialize_message
@@ -117,7 +128,8 @@ def test_kill_and_restart_a_node_mid_stream(walk_bag, fast_params, tmp_path, nod
     assert set(idx) <= set(range(n))
     missing = sorted(set(range(n)) - set(idx))
     # Only frames published while the node was down (or queued in it when it died) have no status.
-    assert all(KILL_AT - IN_FLIGHT <= i <= RESTART_AT + START_UP for i in missing), (missing, logs)
+    assert all(KILL_AT - IN_FLIGHT <= i <= RESTART_AT + START_UP for i in missing), (
+        f'frames without a status: {_spans(missing)}, allowed {KILL_AT - IN_FLIGHT}-{RESTART_AT + START_UP}', logs)
     assert missing, 'a node that was killed must have lost some frames (or the fault was not injected)'
     resumed = max(missing) + 1
     assert resumed < n - 30, f'the chain came back only at frame {resumed} of {n}: {logs}'
