@@ -4,9 +4,9 @@ Each walk of ``DATA/mocap_renders`` (real mocap of other people, drawn by someon
 and then played there and back: the frames as they are, then the same frames mirrored left-right (the walker
 comes back the other way, with the camera's principal point mirrored too), stamps continuing. The fitter sees a
 turn between the two passes. ``process`` runs on it under each ``later_passes`` mode (each with the ``-p``
-overrides), and the hip+knee RMSE of each pass against the walk's own joint angles is reported (the mirrored
-pass's left and right swap; each pass is scored under the better of the two labellings, as the other benches do),
-with the fitter's renders and CPU seconds. Figures only; needs the shared data (exits 0 saying so without it).
+overrides) and untuned (``process --prior-only``, the reference), and the hip+knee RMSE of each pass against the
+walk's own joint angles is reported (the mirrored pass's left and right swap; each pass is scored under the better
+of the two labellings, as the other benches do), with the fitter's renders and CPU seconds. Figures only; needs the shared data (exits 0 saying so without it).
 """
 
 from __future__ import annotations
@@ -124,12 +124,13 @@ def main(argv: list[str] | None = None) -> int:
         both = work / s.name / 'there_and_back'
         n = there_and_back(Path(prep['in_bag']), both)
         truth = fit_score.load_ground_truth(Path(prep['folder']) / 'gt.json').angles
-        for mode in modes:
+        for mode in (*modes, 'prior'):  # 'prior': the untuned reference (process --prior-only) beside them
             params = {k: dict(v) for k, v in base.items()}
-            params.setdefault('gait_fitter', {})['later_passes'] = mode
+            if mode != 'prior':
+                params.setdefault('gait_fitter', {})['later_passes'] = mode
             out = work / s.name / f'out-{mode}'
             c0 = time.process_time()
-            summary, _ = process_bag(both, out, params=params, overwrite=True)
+            summary, _ = process_bag(both, out, params=params, overwrite=True, prior_only=mode == 'prior')
             cpu = time.process_time() - c0
             e = pass_errors(fit_score.read_output(out).poses, truth, n)
             renders = summary.fitter_renders[0] if summary.fitter_renders else 0

@@ -62,8 +62,8 @@ class ReleasePolicy:
         self._warmup = False
 
     def searches_wait(self, searched: bool) -> bool:
-        """The key-frame searches wait (for the whole pass) instead of running this step (``searched``: the pass's
-        factor search has run)."""
+        """The key-frame searches wait (for the whole pass) instead of running this step (``searched``: the factor
+        search they wait for has ended, ``Tuner.searches_done``)."""
         return False
 
     def due(self, last_key_frame_stamp: int, busy: bool) -> Iterator[Frame]:

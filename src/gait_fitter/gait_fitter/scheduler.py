@@ -4,8 +4,8 @@ Every search (leg assignment, silhouette kappa, key instants, factors) is a gene
 RQI render; the fitter queues it with a priority (:data:`PLACEMENT`, then :data:`KEY_INSTANTS`, then
 :data:`FACTORS`; first come first within one) and :meth:`Scheduler.run` advances the queue by ``search_budget``
 renders per ``step()`` (with ``search_after_output``, the placement searches before the frames the step releases
-and the others after them, so that they do not delay them). A search applies its result when it ends, and a running factor search is preempted by
-a new key frame's placement search. The order depends only on the frame sequence, so offline == online and
+and the others after them, so that they do not delay them). A search applies its result when it ends, and a
+running factor search is preempted by a new key frame's placement search. The order depends only on the frame sequence, so offline == online and
 ``step()`` stays deterministic; ``flush()`` / ``refit()`` run every pending search to its end (budget 0). Once
 the first factor search has ended, a step spends at most ``refine_budget`` renders on the factor refinements
 (they only polish factors already in use), the rest of the budget on the placement searches.

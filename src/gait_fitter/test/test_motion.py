@@ -140,3 +140,21 @@ def test_variants():
         assert np.ptp(fast.table()[:, 0]) > np.ptp(slow.table()[:, 0])
     with pytest.raises(ValueError, match='unknown motion model'):
         MotionModel.load('nope')
+
+
+def test_angles_at_one_phase_equal_the_array_path_bit_for_bit():
+    """``angles`` at a float phase with float factors takes a cached per-phase path: the same numbers as the array
+    path, at first call and from the cache, with and without curve offsets."""
+    m = MotionModel.default()
+    rng = np.random.default_rng(5)
+    for _ in range(200):
+        ph = float(rng.random())
+        kw = dict(hip_scale=float(rng.uniform(0.7, 1.3)), knee_scale=float(rng.uniform(0.7, 1.3)),
+                  shoulder_scale=float(rng.uniform(0.5, 1.5)), elbow_scale=float(rng.uniform(0.5, 1.5)))
+        if rng.random() < 0.5:
+            kw.update(shoulder_offset=float(rng.normal(0, 0.1)), hip_offset=float(rng.normal(0, 0.05)),
+                      knee_offset=float(rng.normal(0, 0.1)))
+        want = m.angles(np.array([ph]), **kw)[0]
+        for _ in range(2):  # the first call fills the cache, the second reads it
+            got = m.angles(ph, **kw)
+            assert got.shape == (8,) and np.array_equal(got, want), (ph, kw)
