@@ -158,7 +158,6 @@ class Placement:
 
     # -- kappa (hip factor) and step ----------------------------------------------------------------
     def _kappa_table(self, knee: float, offsets: tuple[float, float] | None = None) -> np.ndarray:
-        body = self.person.body
         ho, ko = self._offsets(offsets)
         key = (self.person.shape_key, round(knee, 6), round(ho, 6), round(ko, 6))
         t = self._kappa_tables.get(key)
@@ -167,7 +166,7 @@ class Placement:
                 self._kappa_tables.clear()
             a = self.model.angles(np.zeros(_KAPPA_GRID.size), hip_scale=_KAPPA_GRID, knee_scale=knee,
                                   hip_offset=ho, knee_offset=ko)
-            off = sole_offsets(a, body)
+            off = sole_offsets(a, self.person.body)
             t = off[:, 1, 0] - off[:, 0, 0]  # right sole ahead of the left at phase 0
             t = np.maximum.accumulate(t)
             self._kappa_tables[key] = t

@@ -29,6 +29,7 @@ from gait_fitter.fitting import (
     GaitFitter,
     KeyFrameInfo,
 )
+from gait_fitter.render import warm_up
 from gait_msgs.msg import FrameStatus
 
 
@@ -80,6 +81,7 @@ class FitterProcessor:
                  stamps: StampCheckConfig | None = None, camera_height_m: float = 1.0,
                  camera_pitch_rad: float = 0.0, publish_model_mask: bool = True,
                  publish_markers: bool = False) -> None:
+        warm_up()  # the render kernels compiled or loaded before the first frame, not during it
         self.config = config or FitterConfig()
         self.fitter = GaitFitter(self.config)
         self.sync = StampSync(sync)

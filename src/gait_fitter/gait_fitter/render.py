@@ -1,10 +1,13 @@
 """Fast silhouette and part-label rendering of the superquadric body through a pinhole camera.
 
-Each part's surface is sampled once (in its segment frame); a render transforms the samples with the
-forward kinematics, projects them, and fills the convex hull of each part's image with
-``cv2.fillConvexPoly`` (sub-pixel, ``shift`` = 4 fractional bits). Tapered superquadrics with
-``e1, e2 <= 1`` are (near) convex, and the projection of a convex body is the convex hull of its
-projected surface, so the hull is the part's silhouette up to the sampling density.
+Each part's surface is sampled once (in its segment frame). A render transforms the samples with the forward
+kinematics, projects them, and fills the convex hull of each part's image with ``cv2.fillConvexPoly`` (sub-pixel,
+``shift`` = 4 fractional bits). Tapered superquadrics with ``e1, e2 <= 1`` are (near) convex, and the projection of a
+convex body is the convex hull of its projected surface, so the hull is the part's silhouette up to the sampling
+density. For the silhouettes (:meth:`SilhouetteRenderer.render`, :meth:`~SilhouetteRenderer.render_in_box`, what
+the fitter's searches make) the kinematics, the projection, the hulls and their fixed-point vertices are compiled
+kernels (:mod:`gait_fitter.raster`); the part labels (:meth:`~SilhouetteRenderer.render_labels`, for the synthetic
+walker of ``gait_sim``) are computed with numpy and ``cv2.convexHull``.
 
 Pixel convention (``docs/design.md``): ``uv`` has its origin at the top-left pixel corner, so the
 centre of pixel (row i, column j) is ``(j + 0.5, i + 0.5)``; a pixel is set when its centre is inside.
@@ -17,8 +20,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gait_common.camera import CameraModel
+from gait_fitter import raster
 from gait_fitter.body import BodyShape
-from gait_fitter.kinematics import segment_transforms_one
+from gait_fitter.kinematics import SEGMENT_ORDER, segment_stack_one, shoulder_line
 
 _SHIFT = 4
 _SCALE = float(1 << _SHIFT)
@@ -26,11 +30,9 @@ _SCALE = float(1 << _SHIFT)
 # every edge inward by half a pixel makes "pixel set <=> its centre is inside the part's image" hold.
 _INSET_PX = 0.5
 #: Parts whose nearest sample is closer than this to the camera plane are not drawn (m).
-MIN_DEPTH_M = 1e-3
+MIN_DEPTH_M = raster.MIN_DEPTH_M
 
 FloatArray = NDArray[np.float64]
-#: Inset hulls packed as ``(vertices (sum(sizes), 2), sizes, ok)``, see ``SilhouetteRenderer._packed_hulls``.
-_Packed = tuple[FloatArray, NDArray[np.int_], NDArray[np.bool_]]
 
 
 def _inset_packed(V: np.ndarray, sizes: np.ndarray, d: float) -> tuple[np.ndarray, np.ndarray]:
@@ -45,21 +47,23 @@ def _inset_packed(V: np.ndarray, sizes: np.ndarray, d: float) -> tuple[np.ndarra
     nxt[ends - 1] = first
     prv = np.arange(-1, len(V) - 1)
     prv[first] = ends - 1
-    x, y = V[:, 0], V[:, 1]
-    cross = x * y[nxt] - y * x[nxt]
+    Vn = V[nxt]
+    cross = V[:, 0] * Vn[:, 1] - V[:, 1] * Vn[:, 0]
     area2 = np.add.reduceat(cross, first)
     sign = np.repeat(np.where(area2 >= 0, 1.0, -1.0), sizes)
-    e_out = V[nxt] - V
-    e_out /= np.maximum(np.hypot(e_out[:, 0], e_out[:, 1]), 1e-9)[:, None]
-    e_in = e_out[prv]
-    # inward normals of the incoming and outgoing edges, and the offset of their intersection
-    nx_in, ny_in = -e_in[:, 1] * sign, e_in[:, 0] * sign
-    nx_out, ny_out = -e_out[:, 1] * sign, e_out[:, 0] * sign
-    k = d / np.maximum(1.0 + nx_in * nx_out + ny_in * ny_out, 0.2)
-    W = np.empty_like(V)
-    W[:, 0] = x + k * (nx_in + nx_out)
-    W[:, 1] = y + k * (ny_in + ny_out)
-    cross_w = W[:, 0] * W[nxt, 1] - W[:, 1] * W[nxt, 0]
+    e = Vn - V  # the outgoing edge of each vertex, made a unit vector
+    e /= np.maximum(np.hypot(e[:, 0], e[:, 1]), 1e-9)[:, None]
+    n_out = np.empty_like(e)  # its inward normal; the incoming edge's is the previous vertex's
+    np.multiply(e[:, 1], -sign, out=n_out[:, 0])
+    np.multiply(e[:, 0], sign, out=n_out[:, 1])
+    n_in = n_out[prv]
+    # the offset of the two moved edges' intersection: k (n_in + n_out)
+    k = d / np.maximum(1.0 + n_in[:, 0] * n_out[:, 0] + n_in[:, 1] * n_out[:, 1], 0.2)
+    n_in += n_out
+    n_in *= k[:, None]
+    W = V + n_in
+    Wn = W[nxt]
+    cross_w = W[:, 0] * Wn[:, 1] - W[:, 1] * Wn[:, 0]
     area2_w = np.add.reduceat(cross_w, first)
     ok = (sizes >= 3) & (area2 * area2_w > 0) & (np.abs(area2_w) < np.abs(area2))
     return W, ok
@@ -76,13 +80,11 @@ def _inset(hulls: list[np.ndarray], d: float) -> list[np.ndarray | None]:
     return [W[e - n:e] if good else None for e, n, good in zip(ends, sizes, ok, strict=True)]
 
 
-def _fill_packed(img: np.ndarray, packed: _Packed | None, off: np.ndarray) -> None:
-    """Fill the packed inset hulls (``SilhouetteRenderer._packed_hulls``) into ``img`` with 1, ``off`` = the
-    drawing coordinates of ``img[0, 0]``'s centre."""
-    if packed is None:
-        return
-    W, sizes, ok = packed
-    fixed = np.rint((W - off) * _SCALE).astype(np.int32)
+def _fill_silhouette(img: np.ndarray, uv: np.ndarray, z: np.ndarray, x0: int, y0: int) -> None:
+    """Fill every drawable part's inset hull (:mod:`gait_fitter.raster`) into ``img``, whose pixel (0, 0) is image
+    pixel (row ``y0``, column ``x0``), with 1."""
+    V, sizes, _ = raster.hulls_packed(uv, z)
+    fixed, ok = raster.inset_fixed(V, sizes, _INSET_PX, x0 + 0.5, y0 + 0.5, _SCALE)
     e = 0
     for n, good in zip(sizes.tolist(), ok.tolist(), strict=True):
         if good:
@@ -123,25 +125,33 @@ class SilhouetteRenderer:
             M = part.mount()
             pts.append(local @ M[:3, :3].T + M[:3, 3])
         #: (16, M, 3) surface samples of every part in its segment frame.
-        self.points: FloatArray = np.stack(pts)
-        self._seg_of_part = [part.segment for part in body.parts]
+        self.points: FloatArray = np.ascontiguousarray(np.stack(pts))
+        sx, sz = shoulder_line(body)
+        #: The body's dimensions as :func:`gait_fitter.raster.segments` reads them.
+        self.dims = np.array([body.hip_width_m / 2, body.shoulder_width_m / 2, sx, sz, body.thigh_m, body.shank_m,
+                               body.upper_arm_m])
+        #: Index into :data:`~gait_fitter.kinematics.SEGMENT_ORDER` of each part's segment.
+        self.seg_of_part = np.array([SEGMENT_ORDER.index(part.segment) for part in body.parts])
         # Fold the camera into one 3x4 matrix: pixel-homogeneous = P @ [X, 1], with the -0.5 shift from
         # the corner-origin uv convention to OpenCV's pixel-centre drawing coordinates.
         Kc = camera.K.copy()
         Kc[0, 2] -= 0.5
         Kc[1, 2] -= 0.5
-        self._P = Kc @ np.hstack([camera.R_cw, camera.t_cw[:, None]])
-        self._Rc = camera.R_cw[2]
-        self._tc = camera.t_cw[2]
+        self.P = np.ascontiguousarray(Kc @ np.hstack([camera.R_cw, camera.t_cw[:, None]]))
 
     # -- geometry ------------------------------------------------------------------------------------
-    def _part_transforms(self, pose: np.ndarray) -> FloatArray:
-        p = np.asarray(pose, dtype=np.float64)
+    @staticmethod
+    def pose_array(pose: np.ndarray) -> FloatArray:
+        """``pose`` as the contiguous float64 ``(12,)`` array the kernels read (``ValueError`` if not 12 values)."""
+        p = np.ascontiguousarray(pose, dtype=np.float64)
         if p.shape != (12,):
             msg = f'pose must have shape (12,), got {p.shape}'
             raise ValueError(msg)
-        segs = segment_transforms_one(p, self.body)
-        return np.stack([segs[s] for s in self._seg_of_part])  # (16, 4, 4) segment -> ground
+        return p
+
+    def _part_transforms(self, pose: np.ndarray) -> FloatArray:
+        T: FloatArray = segment_stack_one(self.pose_array(pose), self.body)[self.seg_of_part]
+        return T  # (16, 4, 4) segment -> ground
 
     def world_points(self, pose: np.ndarray) -> FloatArray:
         """Surface samples of every part in the ground frame, ``(16, M, 3)`` (m)."""
@@ -162,7 +172,11 @@ class SilhouetteRenderer:
         depth : (16, M) array
             Camera z (m).
         """
-        A = np.matmul(self._P, self._part_transforms(pose))  # (16, 3, 4): segment -> pixel-homogeneous
+        return raster.project(self.pose_array(pose), self.dims, self.seg_of_part, self.points, self.P)
+
+    def _project_np(self, pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`project` by numpy (the label images keep the rounding they were made with)."""
+        A = np.matmul(self.P, self._part_transforms(pose))  # (16, 3, 4): segment -> pixel-homogeneous
         h = np.matmul(self.points, A[:, :, :3].transpose(0, 2, 1)) + A[:, None, :, 3]
         z = h[..., 2]
         uv = h[..., :2] / np.maximum(z, MIN_DEPTH_M)[..., None] + 0.5
@@ -171,9 +185,9 @@ class SilhouetteRenderer:
     def hulls(self, pose: np.ndarray, *, inset_px: float = 0.0) -> list[np.ndarray | None]:
         """Convex hull of each part's image, ``(K, 2)`` float in corner-origin pixels, or None if not drawable.
 
-        ``inset_px`` moves every edge inward by that distance (the renderer uses 0.5, see :meth:`render`).
+        ``inset_px`` moves every edge inward by that distance (:meth:`render_labels` uses 0.5).
         """
-        uv, z = self.project(pose)
+        uv, z = self._project_np(pose)
         return self._hulls(uv, z, inset_px)
 
     @staticmethod
@@ -192,13 +206,8 @@ class SilhouetteRenderer:
     def bbox(self, pose: np.ndarray, *, margin_px: int = 0) -> tuple[int, int, int, int]:
         """Integer ROI ``(x0, y0, width, height)`` holding the whole projected body (may exceed the image)."""
         uv, z = self.project(pose)
-        ok = z > MIN_DEPTH_M
-        if not ok.any():
-            return 0, 0, 1, 1
-        u, v = uv[..., 0][ok], uv[..., 1][ok]
-        x0, y0 = int(np.floor(u.min())) - margin_px, int(np.floor(v.min())) - margin_px
-        x1, y1 = int(np.ceil(u.max())) + margin_px, int(np.ceil(v.max())) + margin_px
-        return x0, y0, max(1, x1 - x0), max(1, y1 - y0)
+        x0, y0, w, h = raster.box(uv, z, int(margin_px))
+        return (x0, y0, w, h) if w else (0, 0, 1, 1)
 
     # -- rendering -----------------------------------------------------------------------------------
     def _draw(self, pose: np.ndarray, roi: tuple[int, int, int, int] | None, labels: bool) -> np.ndarray:
@@ -206,20 +215,22 @@ class SilhouetteRenderer:
             x0, y0, (h, w) = 0, 0, self.shape
         else:
             x0, y0, w, h = _check_roi(roi)
-        uv, z = self.project(pose)
-        img = np.zeros((h, w), np.uint8)
-        off = np.array([x0 + 0.5, y0 + 0.5])
-        if not labels:  # a silhouette: one packed pass
-            _fill_packed(img, self._packed_hulls(uv, z), off)
+        if not labels:
+            img = np.zeros((h, w), np.uint8)
+            uv, z = self.project(pose)
+            _fill_silhouette(img, uv, z, x0, y0)
             return img
+        uv, z = self._project_np(pose)
+        img = np.zeros((h, w), np.uint8)
+        off = (x0 + 0.5, y0 + 0.5)
         hulls = self._hulls(uv, z, _INSET_PX)
         order = np.argsort(-z.mean(axis=1))
         for i in order:
             hull = hulls[i]
             if hull is None:
                 continue
-            fixed = np.rint((hull - off) * _SCALE).astype(np.int32)
-            cv2.fillConvexPoly(img, fixed, int(i) + 1 if labels else 1, lineType=cv2.LINE_8, shift=_SHIFT)
+            fixed = np.rint((hull - np.array(off)) * _SCALE).astype(np.int32)
+            cv2.fillConvexPoly(img, fixed, int(i) + 1, lineType=cv2.LINE_8, shift=_SHIFT)
         return img
 
     def render(self, pose: np.ndarray, *, roi: tuple[int, int, int, int] | None = None) -> np.ndarray:
@@ -254,32 +265,18 @@ class SilhouetteRenderer:
         x0, y0 : int
             Image pixel (column, row) of ``mask[0, 0]``; the box may extend beyond the image.
         """
-        uv, z = self.project(pose)
-        ok = z > MIN_DEPTH_M
-        if ok.all():
-            u, v = uv[..., 0], uv[..., 1]
-        elif ok.any():
-            u, v = uv[..., 0][ok], uv[..., 1][ok]
-        else:
-            return np.zeros((1, 1), bool), 0, 0
-        x0, y0 = int(np.floor(u.min())) - margin_px, int(np.floor(v.min())) - margin_px
-        w, h = max(1, int(np.ceil(u.max())) + margin_px - x0), max(1, int(np.ceil(v.max())) + margin_px - y0)
-        img = np.zeros((h, w), np.uint8)
-        _fill_packed(img, self._packed_hulls(uv, z), np.array([x0 + 0.5, y0 + 0.5]))
-        return img.view(bool), x0, y0
+        m, x0, y0 = self.render_in_box_u8(pose, margin_px=margin_px)
+        return m.view(bool), x0, y0
 
-    @staticmethod
-    def _packed_hulls(uv: np.ndarray, z: np.ndarray) -> _Packed | None:
-        """Inset hulls of the drawable parts, packed: ``(vertices, sizes, ok)`` or None (same as ``_hulls``)."""
-        keep = np.flatnonzero(z.min(axis=1) > MIN_DEPTH_M)
-        if keep.size == 0:
-            return None
-        uv32 = uv.astype(np.float32)
-        hl = [cv2.convexHull(uv32[i]) for i in keep]
-        sizes = np.fromiter((len(h) for h in hl), int, len(hl))
-        V = np.concatenate(hl).reshape(-1, 2).astype(float)
-        W, ok = _inset_packed(V, sizes, _INSET_PX)
-        return W, sizes, ok
+    def render_in_box_u8(self, pose: np.ndarray, *, margin_px: int = 1) -> tuple[np.ndarray, int, int]:
+        """:meth:`render_in_box` with the mask as uint8 0 / 1 (what :mod:`gait_fitter.raster` reads)."""
+        uv, z = self.project(pose)
+        x0, y0, w, h = raster.box(uv, z, int(margin_px))
+        if w == 0:
+            return np.zeros((1, 1), np.uint8), 0, 0
+        img = np.zeros((h, w), np.uint8)
+        _fill_silhouette(img, uv, z, x0, y0)
+        return img, x0, y0
 
     def render_labels(self, pose: np.ndarray, *, roi: tuple[int, int, int, int] | None = None) -> np.ndarray:
         """Part-label image: 0 background, ``k`` for part ``PART_NAMES[k - 1]`` (1..16).
@@ -292,6 +289,26 @@ class SilhouetteRenderer:
         labels : (H, W) uint8 array
         """
         return self._draw(pose, roi, labels=True)
+
+
+_warm = False
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) the kernels of the silhouette render and the template alignment now,
+    with the argument types the fitter uses, so that a node's first frames do not wait for them (once per
+    process; a few seconds on a machine's first run, well under one after)."""
+    global _warm  # noqa: PLW0603 - once per process
+    if _warm:
+        return
+    r = SilhouetteRenderer(BodyShape.from_height(1.7), CameraModel.default(64, 48), n_theta=3, n_phi=4)
+    pose = np.zeros(12)
+    pose[1], pose[2] = 5.0, 0.9
+    m, bx, _ = r.render_in_box_u8(pose)
+    raster.slide_ppm(pose, r.P)
+    lp, rp = raster.slide_reach(m, bx, 1, 0.5, 1)
+    raster.best_slide(np.zeros(lp + rp + 1, np.float32), m, bx - lp, r.shape[1], 1)
+    _warm = True
 
 
 def rqi(model_mask: np.ndarray, silhouette: np.ndarray) -> float:

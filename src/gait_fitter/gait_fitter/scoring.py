@@ -30,6 +30,7 @@ import cv2
 import numpy as np
 
 from gait_common.camera import CameraModel
+from gait_fitter import raster
 from gait_fitter.config import FitterConfig
 from gait_fitter.fitdata import Frame
 from gait_fitter.person import Person
@@ -174,25 +175,15 @@ class Scorer:
         r = self.search_renderer(width)
         self.stats['renders'] += 1
         self.stats['position_evals'] += 1
-        m, bx, by = r.render_in_box(pose)
-        f = self.rqi_factor
-        s = fr.silhouette.small(f)
-        sc, sx, sy = s.crop, s.x0, s.y0
-        yaw = float(pose[3])
-        root = np.asarray(pose[:3], float)
-        uv0 = r.camera.project(root)[0]
-        uv1 = r.camera.project(root + 0.1 * np.array([math.cos(yaw), math.sin(yaw), 0.0]))[0]
-        ppm = float(uv1[0] - uv0[0]) / 0.1  # search pixels per metre of slide (signed)
+        m, bx, by = r.render_in_box_u8(pose)
+        s = fr.silhouette.small(self.rqi_factor)
+        ppm = raster.slide_ppm(r.pose_array(pose), r.P)  # search pixels per metre of slide (signed)
         if not math.isfinite(ppm) or abs(ppm) < 1e-6 or not m.any():
             return self.rqi(fr, pose, width), 0.0
-        R = int(math.ceil(range_m * abs(ppm)))
+        cx = fr.silhouette.cx / self.rqi_factor if s.area > 0 else math.nan
+        Lp, Rp = raster.slide_reach(m, bx, s.area, cx, math.ceil(range_m * abs(ppm)))
         mh, mw = m.shape
-        g = 0.0
-        cols = np.count_nonzero(m, axis=0)
-        if s.area > 0:
-            g = fr.silhouette.cx / f - (bx + float(np.dot(cols, np.arange(mw) + 0.5)) / max(1, int(cols.sum())))
-        g = int(round(g)) if math.isfinite(g) else 0
-        Lp, Rp = R + max(0, -g), R + max(0, g)
+        sc, sx, sy = s.crop, s.x0, s.y0
         win = np.zeros((mh, mw + Lp + Rp), np.float32)
         # the silhouette's window: rows by .. by + mh, columns bx - Lp .. bx + mw + Rp (search pixels)
         wx0, wy0 = bx - Lp, by
@@ -200,29 +191,10 @@ class Scorer:
         ox1, oy1 = min(wx0 + win.shape[1], sx + sc.shape[1]), min(wy0 + mh, sy + sc.shape[0])
         if ox1 > ox0 and oy1 > oy0:
             win[oy0 - wy0:oy1 - wy0, ox0 - wx0:ox1 - wx0] = s.crop_f32[oy0 - sy:oy1 - sy, ox0 - sx:ox1 - sx]
-        inter = cv2.matchTemplate(win, m.astype(np.float32), cv2.TM_CCORR)[0].astype(float)
-        # the model's area inside the image at each shift (a model slid out of the image loses those pixels)
-        W = r.shape[1]
-        csum = np.concatenate([[0.0], np.cumsum(cols)])
-        left = bx - Lp + np.arange(inter.size)  # image column of the model's first column at each shift
-        lo_c = np.clip(-left, 0, mw)
-        hi_c = np.clip(W - left, 0, mw)
-        vis = csum[np.maximum(hi_c, lo_c)] - csum[lo_c]
-        union = vis + s.area - inter
-        iou = np.where(union > 0, inter / np.maximum(union, 1e-9), 0.0)
-        best = float(iou.max())
+        inter = cv2.matchTemplate(win, m.astype(np.float32), cv2.TM_CCORR)[0]
+        best, k, sub = raster.best_slide(inter, m, wx0, r.shape[1], s.area)
         if best <= 0:
             return 0.0, 0.0
-        lo = hi = int(np.argmax(iou))
-        while lo > 0 and iou[lo - 1] >= best - 1e-9:
-            lo -= 1
-        while hi < iou.size - 1 and iou[hi + 1] >= best - 1e-9:
-            hi += 1
-        k, sub = (lo + hi) // 2, 0.0
-        if lo == hi and 0 < k < iou.size - 1:
-            a, b, c_ = iou[k - 1], iou[k], iou[k + 1]
-            den = a - 2 * b + c_
-            sub = 0.5 * (a - c_) / den if den < 0 else 0.0
         return best, float((k + sub - Lp) / ppm)
 
     def score(self, fr: Frame, pose: np.ndarray, width: float | None = None) -> float:
