@@ -338,7 +338,16 @@ class BodyShape:
         Returns
         -------
         BodyShape
+            Bodies are immutable and the same arguments build the same body, so the last 512 built are kept
+            (the fitter asks for the same few bodies many times: the height measurement at every key frame).
         """
+        args = (float(height_m), float(width_scale), tuple(float(g) for g in girth), float(leg_scale),
+                float(trunk_lean_rad))
+        return _body_from_height(*args) if cls is BodyShape else cls._build(*args)
+
+    @classmethod
+    def _build(cls, height_m: float, width_scale: float, girth: tuple[float, ...], leg_scale: float,
+               trunk_lean_rad: float) -> BodyShape:
         if not (math.isfinite(height_m) and height_m > 0):
             msg = f'height_m must be finite and > 0, got {height_m}'
             raise ValueError(msg)
@@ -414,3 +423,9 @@ class BodyShape:
                    heel_m=heel, upper_arm_m=ua, forearm_m=fa, hand_m=hd, hip_width_m=hip_width,
                    shoulder_width_m=shoulder_width, torso_length_m=torso, neck_m=neck, head_m=head,
                    parts=tuple(parts), trunk_lean_rad=float(trunk_lean_rad))
+
+
+@lru_cache(maxsize=512)
+def _body_from_height(height_m: float, width_scale: float, girth: tuple[float, ...], leg_scale: float,
+                      trunk_lean_rad: float) -> BodyShape:
+    return BodyShape._build(height_m, width_scale, girth, leg_scale, trunk_lean_rad)

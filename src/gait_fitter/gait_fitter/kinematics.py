@@ -257,6 +257,14 @@ def sole_offsets(angles: ArrayLike, body: BodyShape) -> FloatArray:
     offsets : (2, 3) or (N, 2, 3) array
         Row 0 the left sole, row 1 the right sole (m).
     """
+    if isinstance(angles, np.ndarray) and angles.shape == (8,):  # one pose: the same arithmetic on scalars
+        th, sh, hw, ah = body.thigh_m, body.shank_m, body.hip_width_m, body.ankle_height_m
+        rows = []
+        for sgn, ih, ik in ((1.0, 0, 2), (-1.0, 1, 3)):
+            hip, knee = float(angles[ih]), float(angles[ik])
+            rows.append((th * math.sin(hip) + sh * math.sin(hip - knee), sgn * hw / 2,
+                         -th * math.cos(hip) - sh * math.cos(hip - knee) - ah))
+        return np.array(rows)
     A, single = _as_angles(angles)
     out = np.empty((A.shape[0], 2, 3))
     for i, (sgn, ih, ik) in enumerate(((1.0, 0, 2), (-1.0, 1, 3))):

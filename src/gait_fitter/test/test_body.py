@@ -98,3 +98,14 @@ def test_body_volume_is_human():
 def test_body_rejects_bad_input(h, kw, match):
     with pytest.raises(ValueError, match=match):
         BodyShape.from_height(h, **kw)
+
+
+def test_from_height_keeps_the_bodies_it_built():
+    a = BodyShape.from_height(1.71, girth=(1.1, 0.9, 1.0), leg_scale=1.02, trunk_lean_rad=0.05)
+    assert BodyShape.from_height(np.float64(1.71), girth=[1.1, 0.9, 1.0], leg_scale=1.02, trunk_lean_rad=0.05) is a
+    b = BodyShape.from_height(1.72, girth=(1.1, 0.9, 1.0), leg_scale=1.02, trunk_lean_rad=0.05)
+    assert b is not a and b.height_m == pytest.approx(1.72)
+    with pytest.raises(ValueError, match='height_m'):
+        BodyShape.from_height(math.nan)
+    with pytest.raises(ValueError, match='girth'):
+        BodyShape.from_height(1.7, girth=(1.0, 1.0))

@@ -213,3 +213,12 @@ def test_place_on_foot_property(angles, yaw, side, x, y):
     # Limb lengths are preserved whatever the pose.
     assert np.linalg.norm(s[f'{side}_knee'] - s[f'{side}_hip']) == pytest.approx(BODY.thigh_m)
     assert np.linalg.norm(s[f'{side}_wrist'] - s[f'{side}_elbow']) == pytest.approx(BODY.forearm_m)
+
+
+def test_sole_offsets_of_one_pose_equal_the_array_path_bit_for_bit():
+    rng = np.random.default_rng(8)
+    A = rng.uniform(-1.5, 1.5, size=(200, 8))
+    many = sole_offsets(A, BODY)
+    for a, ref in zip(A, many, strict=True):
+        np.testing.assert_array_equal(sole_offsets(a, BODY), ref)
+    np.testing.assert_array_equal(sole_offsets(list(A[0]), BODY), many[0])  # not an array: the general path
