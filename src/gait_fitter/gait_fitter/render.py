@@ -15,13 +15,15 @@ centre of pixel (row i, column j) is ``(j + 0.5, i + 0.5)``; a pixel is set when
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import cv2
 import numpy as np
 from numpy.typing import NDArray
 
 from gait_common.camera import CameraModel
 from gait_fitter import raster
-from gait_fitter.body import BodyShape
+from gait_fitter.body import BodyShape, Part
 from gait_fitter.kinematics import SEGMENT_ORDER, segment_stack_one, shoulder_line
 
 _SHIFT = 4
@@ -80,6 +82,16 @@ def _inset(hulls: list[np.ndarray], d: float) -> list[np.ndarray | None]:
     return [W[e - n:e] if good else None for e, n, good in zip(ends, sizes, ok, strict=True)]
 
 
+@lru_cache(maxsize=1024)
+def _segment_samples(part: Part, n_theta: int, n_phi: int) -> FloatArray:
+    """Surface samples ``(n_theta * n_phi, 3)`` of ``part`` in its segment frame (parts are immutable, and the
+    searches build bodies that share most of them: kept)."""
+    M = part.mount()
+    pts: FloatArray = part.shape.surface_points(n_theta, n_phi) @ M[:3, :3].T + M[:3, 3]
+    pts.flags.writeable = False
+    return pts
+
+
 def _fill_silhouette(img: np.ndarray, uv: np.ndarray, z: np.ndarray, x0: int, y0: int) -> None:
     """Fill every drawable part's inset hull (:mod:`gait_fitter.raster`) into ``img``, whose pixel (0, 0) is image
     pixel (row ``y0``, column ``x0``), with 1."""
@@ -119,13 +131,8 @@ class SilhouetteRenderer:
         self.body = body
         self.camera = camera
         self.shape = (camera.height, camera.width)
-        pts = []
-        for part in body.parts:
-            local = part.shape.surface_points(n_theta, n_phi)
-            M = part.mount()
-            pts.append(local @ M[:3, :3].T + M[:3, 3])
         #: (16, M, 3) surface samples of every part in its segment frame.
-        self.points: FloatArray = np.ascontiguousarray(np.stack(pts))
+        self.points: FloatArray = np.stack([_segment_samples(part, n_theta, n_phi) for part in body.parts])
         sx, sz = shoulder_line(body)
         #: The body's dimensions as :func:`gait_fitter.raster.segments` reads them.
         self.dims = np.array([body.hip_width_m / 2, body.shoulder_width_m / 2, sx, sz, body.thigh_m, body.shank_m,
