@@ -3,7 +3,6 @@
 import math
 from dataclasses import replace
 
-import cv2
 import numpy as np
 import pytest
 
@@ -88,13 +87,9 @@ def test_labels_cover_mask_and_painter_order():
     p = walking_pose(0.1)
     mask, lab = r.render(p), r.render_labels(p)
     assert lab.dtype == np.uint8 and mask.dtype == bool
-    # The labels are filled by cv2.fillConvexPoly at 1/16 pixel, the silhouette by the kernel exactly: they differ
-    # only in pixels whose centre is within a fraction of a pixel of an edge.
-    differ = (lab > 0) ^ mask
-    assert differ.sum() < 0.01 * mask.sum()
-    inner = cv2.erode(mask.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
-    outer = cv2.dilate(mask.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
-    assert not (differ & inner).any() and not (differ & ~outer).any()
+    # the labels' union is the silhouette: the same hulls and fixed-point vertices (computed by numpy and
+    # cv2.convexHull there, by the compiled kernels here)
+    np.testing.assert_array_equal(lab > 0, mask)
     assert set(np.unique(lab)) <= set(range(17))
     # Walking toward +x the right side (-y) is nearer the camera: the right thigh overwrites the pelvis
     # and the left thigh where they overlap, and the left arm is hidden behind the torso where they overlap.
