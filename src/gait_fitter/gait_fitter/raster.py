@@ -15,8 +15,14 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
+
+try:
+    import numba
+except ImportError as err:  # pragma: no cover - depends on the installation
+    msg = ('gait_fitter needs numba for its render kernels: `make setup` installs it; on an apt-installed ROS, '
+           '`pip install numba==0.68.1 llvmlite==0.50.0` (the versions requirements.txt pins)')
+    raise ImportError(msg) from err
 
 #: Parts whose nearest sample is closer than this to the camera plane are not drawn (m).
 MIN_DEPTH_M = 1e-3
