@@ -77,9 +77,17 @@ class Plan:
     #: figure is that of its least-disturbed round (lowest CPU; MediaPipe: highest fps). The shared host's
     #: speed drifts by up to 1.5x within minutes, so one round can favour either side of a ratio.
     rounds: int = 1
+    #: Frames of the longer 720x480 walk offered to the chain faster than it can answer (0: no such run), for a
+    #: sustained rate that the first key frame's hold and burst do not dominate.
+    sustained_frames: int = 0
 
 
-FULL = Plan(False, None, (1, 4, 16), ((640, 480), (1280, 720)), 150, ('bundled', 'casia', 'davis'), True, 2)
+#: Rate (x the bag's 30 fps) at which the sustained run offers its frames: above what the chain answers here.
+SUSTAINED_RATE = 3.0
+#: Runs of the sustained case.
+SUSTAINED_RUNS = 3
+
+FULL = Plan(False, None, (1, 4, 16), ((640, 480), (1280, 720)), 150, ('bundled', 'casia', 'davis'), True, 2, 600)
 QUICK = Plan(True, 40, (1, 3), ((1280, 720),), 60, ('bundled',), False, 1)
 
 
@@ -255,8 +263,8 @@ def derive_bag(src, dst, *, max_frames: int | None = None, size: tuple[int, int]
     return {'frames': n, 'width': W, 'height': H, 'scale': s, 'pad': (padx, pady)}
 
 
-def write_walk_bag(path, n_frames: int, *, band_m: float = 2.5) -> list[int]:
-    """The bundled bag's walker (``make_bag.BagSpec()``) walking on for ``n_frames``, back and forth.
+def write_walk_bag(path, n_frames: int, *, band_m: float = 2.5, spec=None) -> list[int]:
+    """The bundled bag's walker (``make_bag.BagSpec()``, or ``spec``) walking on for ``n_frames``, back and forth.
 
     One continuous synthetic walk (the first ``BagSpec().n_frames`` frames are the bundled bag's poses),
     folded into the view: at the key frame (double support) before the next footprint would land beyond
@@ -269,7 +277,7 @@ def write_walk_bag(path, n_frames: int, *, band_m: float = 2.5) -> list[int]:
     from gait_sim.make_bag import BagSpec, write_walk
     from gait_sim.synthesis import fold_walk, synthesize_walk
 
-    spec = BagSpec()
+    spec = spec or BagSpec()
     walk = functools.partial(synthesize_walk, fps=spec.fps, height_m=spec.height_m,
                              cadence_steps_per_min=spec.cadence_steps_per_min, kappa=spec.kappa,
                              knee_scale=spec.knee_scale, shoulder_scale=spec.shoulder_scale,
@@ -277,7 +285,7 @@ def write_walk_bag(path, n_frames: int, *, band_m: float = 2.5) -> list[int]:
     start_x = walk(n_frames=spec.n_frames).poses[0, 0]
     folded, turns = fold_walk(walk(n_frames=n_frames, start_x_m=start_x), band_m)
     cam = CameraModel.default(spec.width, spec.height, height_m=spec.camera_height_m)
-    write_walk(path, folded, cam, fps=spec.fps, seed=spec.seed, overwrite=True)
+    write_walk(path, folded, cam, fps=spec.fps, seed=spec.seed, encoding=spec.encoding, overwrite=True)
     return turns
 
 
@@ -811,19 +819,22 @@ def analyse_mediapipe(mp: dict, inputs: dict[str, Input], analyses: dict[str, di
 # Live
 # ------------------------------------------------------------------------------------------------------
 def run_live_suite(work: Path, inp: Input, log: Log, plan: Plan) -> list[dict]:
-    """The chain at the bag's rate and unpaced (full mode: also at half its unpaced rate, "light load"),
-    then the relays the same way (quick mode: ``relay:chain`` only).
+    """The chain at the bag's rate and unpaced (full mode: also at half its unpaced rate, "light load", and a
+    longer walk of ``plan.sustained_frames`` offered at ``SUSTAINED_RATE`` times its rate, "sustained"), then the
+    relays the same way (quick mode: ``relay:chain`` only).
     """
     from gait_eval import bench_live
 
     runs: list[dict] = []
 
-    def one(kind: str, rate: float, role: str) -> dict:
+    def one(kind: str, rate: float, role: str, bag: Path | None = None, rep: int = 0) -> dict:
         label = f'{kind} @ ' + (f'{rate * inp.fps:.3g} fps' if rate else 'unpaced')
         if role == 'light':
             label += ' (light load)'
-        r = bench_live.run(inp.bag, kind=kind, rate=rate, bag_fps=inp.fps, name=label,
-                           log_dir=work / 'live' / f'{kind.replace(":", "_")}_{role}')
+        if role == 'sustained':
+            label += f' ({plan.sustained_frames} frames, sustained, run {rep + 1})'
+        r = bench_live.run(bag or inp.bag, kind=kind, rate=rate, bag_fps=inp.fps, name=label,
+                           log_dir=work / 'live' / f'{kind.replace(":", "_")}_{role}{rep or ""}')
         d = r.as_dict()
         d['role'] = role
         lat = [x[1] * 1e3 for x in r.latencies]
@@ -836,6 +847,7 @@ def run_live_suite(work: Path, inp: Input, log: Log, plan: Plan) -> list[dict]:
         d['lat_series'] = [[x[0], round(x[1] * 1e3, 2)] for x in r.latencies]
         d['lat_all_ms'] = lat
         d['lat_once_ms'] = once
+        d['window'] = _answer_window(r)
         n = max(1, r.frames)
         d['cpu_ms_per_frame'] = {k: 1e3 * v / n for k, v in r.cpu_s.items()}
         d['cpu_pct'] = {k: 100 * v / r.wall_s for k, v in r.cpu_s.items()} if r.wall_s > 0 else {}
@@ -851,10 +863,30 @@ def run_live_suite(work: Path, inp: Input, log: Log, plan: Plan) -> list[dict]:
     top = one('chain', 0.0, 'max')
     if not plan.quick and top['sustained_fps'] and math.isfinite(top['sustained_fps']):
         one('chain', min(1.0, 0.5 * top['sustained_fps'] / inp.fps), 'light')
+    if plan.sustained_frames:
+        from gait_sim.make_bag import BagSpec
+
+        long_bag = work / 'live720_long'  # the same walker walking back and forth across the view
+        write_walk_bag(long_bag, plan.sustained_frames,
+                       spec=BagSpec(width=720, height=480, fps=inp.fps, encoding='rgb8'))
+        for rep in range(SUSTAINED_RUNS):  # its rate varies from run to run: each is reported
+            one('chain', SUSTAINED_RATE, 'sustained', long_bag, rep)
     for kind in ('relay:chain',) + (() if plan.quick else ('relay:image',)):
         one(kind, 1.0, 'paced')
         one(kind, 0.0, 'max')
     return runs
+
+
+def _answer_window(r) -> dict:
+    """JointStates a second while images were still being offered, from 1 s after the first JointState (the hold
+    for the first key frame and its burst excluded) to the last image sent; ``None`` figures for a window under a
+    second."""
+    t0 = (r.first_js_s or 0.0) + 1.0
+    t1 = r.play_s
+    got = sum(1 for _, lat, _, sent in r.latencies if t0 <= sent + lat <= t1)
+    ok = r.first_js_s is not None and t1 - t0 >= 1.0
+    return {'from_s': t0, 'to_s': t1, 'joint_states': got if ok else None,
+            'rate': got / (t1 - t0) if ok else None}
 
 
 def _lat_stats(ms: list[float]) -> dict:
@@ -961,6 +993,8 @@ def plot_data(inputs, offline, analyses, mpa, live, plan) -> dict:
             rq['per-frame'] = [[f, r] for f, r in zip(pf['frames'], pf['rqi'], strict=True) if r is not None]
         data['rqi'].append({'name': inp.title, 'series': rq, 'key_frames': a['key_frames']})
     for r in live:
+        if r['role'] == 'sustained':  # a longer walk: its own row in the live table, not in the plots
+            continue
         data['latency'].append({'name': r['name'], 'kind': r['kind'], 'paced': r['rate'] > 0, 'role': r['role'],
                                 'all': r['lat_all_ms'], 'at_once': r['lat_once_ms'], 'series': r['lat_series']})
     length = []
@@ -1312,9 +1346,18 @@ def target_rows(plan, inputs, offline, analyses, mpa, live) -> list[str]:
                      f'{c_max["sustained_fps"]:.1f} JointStates/s unpaced; {c_max["dropped"]} of {c_max["frames"]} '
                      f'dropped ({c_max["shed"]} shed, {c_max["lost"]} lost){tr}',
                      f'{c_max["sustained_fps"] / 100:.2f}x of 100 fps', verdict(c_max['sustained_fps'] >= 100)])
+        sus_runs = [r for r in live if r['kind'] == 'chain' and r['role'] == 'sustained'
+                    and r['window']['rate'] is not None]
+        sus = ''
+        if sus_runs:
+            c0 = sus_runs[0]
+            sus = (f'; the longer walk offered at {SUSTAINED_RATE * c0["bag_fps"]:.0f} fps for {c0["frames"]} frames '
+                   f'(more than the chain answers), JointStates a second from 1 s after the first one (the first key '
+                   f'frame\'s hold and burst apart) to the last image sent, in {len(sus_runs)} runs: '
+                   + ', '.join(f'{r["window"]["rate"]:.1f} ({r["shed"]} shed)' for r in sus_runs))
         rows.append(['live chain sustains >= 60 JointStates/s unpaced (720x480 rgb8)',
-                     f'{c_max["sustained_fps"]:.1f} JointStates/s', f'{c_max["sustained_fps"] / 60:.2f}x of 60',
-                     verdict(c_max['sustained_fps'] >= 60)])
+                     f'{c_max["sustained_fps"]:.1f} JointStates/s unpaced ({c_max["frames"]} frames){sus}',
+                     f'{c_max["sustained_fps"] / 60:.2f}x of 60', verdict(c_max['sustained_fps'] >= 60)])
     if c_pace:
         p95 = c_pace['lat_ms']['at_once']['p95']
         light = ''
@@ -1529,7 +1572,9 @@ def live_section(inputs, live) -> list[str]:
     inp = inputs['live720']
     L = ['## Live chain over DDS', '',
          f'Input: {inp.title}, {inp.frames} frames ({inp.source}). Three processes each run; see "How it was '
-         'measured".', '']
+         'measured". The "sustained" runs play a longer walk of the same walker at 720x480 rgb8 (walking back and '
+         'forth across the view) faster than the chain answers, for a rate that the first key frame\'s hold does '
+         'not dominate.', '']
     rows = []
     for r in live:
         la, lo, lh, ls_ = r['lat_ms']['all'], r['lat_ms']['at_once'], r['lat_ms']['held'], r['lat_ms']['steady']
