@@ -26,8 +26,6 @@ except ImportError as err:  # pragma: no cover - depends on the installation
 
 #: Parts whose nearest sample is closer than this to the camera plane are not drawn (m).
 MIN_DEPTH_M = 1e-3
-#: Length of the body-dimension vector :func:`segments` reads (see ``SilhouetteRenderer``).
-N_DIMS = 7
 
 _jit = numba.njit(cache=True, nogil=True)
 
