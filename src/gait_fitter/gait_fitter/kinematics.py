@@ -35,7 +35,6 @@ whole sole of the stance foot lies on the floor. The sole point is straight belo
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -145,44 +144,9 @@ def _segment_transforms(P: FloatArray, body: BodyShape) -> dict[str, FloatArray]
     return segs
 
 
-#: Segment order of :func:`segment_stack_one`.
+#: Segment order of the compiled chain (``gait_fitter.raster.segments``).
 SEGMENT_ORDER = ('torso', 'l_thigh', 'l_shank', 'l_foot', 'l_upper_arm', 'l_forearm',
                  'r_thigh', 'r_shank', 'r_foot', 'r_upper_arm', 'r_forearm')
-
-
-def segment_stack_one(pose: FloatArray | Sequence[float], body: BodyShape,
-                      out: FloatArray | None = None) -> FloatArray:
-    """Segment frame -> ground ``(11, 4, 4)`` for one pose ``(12,)``, in :data:`SEGMENT_ORDER`: a fast scalar path
-    of the chain of :func:`forward_kinematics` (the links of one depth multiplied in one batched product).
-
-    ``out``, when given, is filled and returned (the renderer keeps one per body).
-    """
-    p = [float(v) for v in pose]
-    T = np.empty((11, 4, 4)) if out is None else out
-    c, s = math.cos(p[3]), math.sin(p[3])
-    T[0] = ((c, -s, 0.0, p[0]), (s, c, 0.0, p[1]), (0.0, 0.0, 1.0, p[2]), (0.0, 0.0, 0.0, 1.0))
-    hw, sw = body.hip_width_m / 2, body.shoulder_width_m / 2
-    sx, sz = shoulder_line(body)
-    th, sh, ua = -body.thigh_m, -body.shank_m, -body.upper_arm_m
-    # links, ``Trans(x, y, z) S(a)``: the hips and shoulders (on the torso), the knees and elbows, the ankles
-    links = ((p[4], 0.0, hw, 0.0), (p[8], sx, sw, sz), (p[5], 0.0, -hw, 0.0), (p[9], sx, -sw, sz),
-             (-p[6], 0.0, 0.0, th), (p[10], 0.0, 0.0, ua), (-p[7], 0.0, 0.0, th), (p[11], 0.0, 0.0, ua),
-             (p[6] - p[4], 0.0, 0.0, sh), (p[7] - p[5], 0.0, 0.0, sh))
-    L = np.empty((10, 4, 4))
-    for i, (a, x, y, z) in enumerate(links):
-        c, s = math.cos(a), math.sin(a)
-        L[i] = ((c, 0.0, -s, x), (0.0, 1.0, 0.0, y), (s, 0.0, c, z), (0.0, 0.0, 0.0, 1.0))
-    first = np.matmul(T[0], L[0:4])  # l_thigh, l_upper_arm, r_thigh, r_upper_arm
-    second = np.matmul(first, L[4:8])  # l_shank, l_forearm, r_shank, r_forearm
-    T[[1, 4, 6, 9]] = first
-    T[[2, 5, 7, 10]] = second
-    T[[3, 8]] = np.matmul(second[0::2], L[8:10])  # l_foot, r_foot
-    return T
-
-
-def segment_transforms_one(pose: FloatArray | Sequence[float], body: BodyShape) -> dict[str, FloatArray]:
-    """Segment frame -> ground ``(4, 4)`` for one pose ``(12,)``: :func:`segment_stack_one` by segment name."""
-    return dict(zip(SEGMENT_ORDER, segment_stack_one(pose, body), strict=True))
 
 
 def _apply(T: FloatArray, p: tuple[float, float, float]) -> FloatArray:

@@ -4,10 +4,8 @@ Each part's surface is sampled once (in its segment frame). A render transforms 
 kinematics, projects them, and fills the convex hull of each part's image with ``cv2.fillConvexPoly`` (sub-pixel,
 ``shift`` = 4 fractional bits). Tapered superquadrics with ``e1, e2 <= 1`` are (near) convex, and the projection of a
 convex body is the convex hull of its projected surface, so the hull is the part's silhouette up to the sampling
-density. For the silhouettes (:meth:`SilhouetteRenderer.render`, :meth:`~SilhouetteRenderer.render_in_box`, what
-the fitter's searches make) the kinematics, the projection, the hulls and their fixed-point vertices are compiled
-kernels (:mod:`gait_fitter.raster`); the part labels (:meth:`~SilhouetteRenderer.render_labels`, for the synthetic
-walker of ``gait_sim``) are computed with numpy and ``cv2.convexHull``.
+density. The kinematics, the projection, the hulls and their fixed-point vertices are compiled kernels
+(:mod:`gait_fitter.raster`).
 
 Pixel convention (``docs/design.md``): ``uv`` has its origin at the top-left pixel corner, so the
 centre of pixel (row i, column j) is ``(j + 0.5, i + 0.5)``; a pixel is set when its centre is inside.
@@ -15,7 +13,7 @@ centre of pixel (row i, column j) is ``(j + 0.5, i + 0.5)``; a pixel is set when
 
 from __future__ import annotations
 
-from functools import lru_cache
+from functools import cache, lru_cache
 
 import cv2
 import numpy as np
@@ -24,7 +22,7 @@ from numpy.typing import NDArray
 from gait_common.camera import CameraModel
 from gait_fitter import raster
 from gait_fitter.body import BodyShape, Part
-from gait_fitter.kinematics import SEGMENT_ORDER, segment_stack_one, shoulder_line
+from gait_fitter.kinematics import SEGMENT_ORDER, shoulder_line
 
 _SHIFT = 4
 _SCALE = float(1 << _SHIFT)
@@ -35,51 +33,6 @@ _INSET_PX = 0.5
 MIN_DEPTH_M = raster.MIN_DEPTH_M
 
 FloatArray = NDArray[np.float64]
-
-
-def _inset_packed(V: np.ndarray, sizes: np.ndarray, d: float) -> tuple[np.ndarray, np.ndarray]:
-    """Move every edge of each convex polygon inward by ``d``; polygons packed as vertices ``V`` (sum(sizes), 2).
-
-    Returns the moved vertices and a per-polygon flag: a polygon thinner than ``2 d`` collapses (no pixel
-    centre inside it) and is flagged False.
-    """
-    ends = np.cumsum(sizes)
-    first = ends - sizes
-    nxt = np.arange(1, len(V) + 1)  # the next vertex of the same polygon, and the one before
-    nxt[ends - 1] = first
-    prv = np.arange(-1, len(V) - 1)
-    prv[first] = ends - 1
-    Vn = V[nxt]
-    cross = V[:, 0] * Vn[:, 1] - V[:, 1] * Vn[:, 0]
-    area2 = np.add.reduceat(cross, first)
-    sign = np.repeat(np.where(area2 >= 0, 1.0, -1.0), sizes)
-    e = Vn - V  # the outgoing edge of each vertex, made a unit vector
-    e /= np.maximum(np.hypot(e[:, 0], e[:, 1]), 1e-9)[:, None]
-    n_out = np.empty_like(e)  # its inward normal; the incoming edge's is the previous vertex's
-    np.multiply(e[:, 1], -sign, out=n_out[:, 0])
-    np.multiply(e[:, 0], sign, out=n_out[:, 1])
-    n_in = n_out[prv]
-    # the offset of the two moved edges' intersection: k (n_in + n_out)
-    k = d / np.maximum(1.0 + n_in[:, 0] * n_out[:, 0] + n_in[:, 1] * n_out[:, 1], 0.2)
-    n_in += n_out
-    n_in *= k[:, None]
-    W = V + n_in
-    Wn = W[nxt]
-    cross_w = W[:, 0] * Wn[:, 1] - W[:, 1] * Wn[:, 0]
-    area2_w = np.add.reduceat(cross_w, first)
-    ok = (sizes >= 3) & (area2 * area2_w > 0) & (np.abs(area2_w) < np.abs(area2))
-    return W, ok
-
-
-def _inset(hulls: list[np.ndarray], d: float) -> list[np.ndarray | None]:
-    """Move every edge of each convex polygon inward by ``d`` (vectorised over all polygons).
-
-    A polygon thinner than ``2 d`` collapses; it is returned as None (no pixel centre inside it).
-    """
-    sizes = np.array([len(h) for h in hulls])
-    W, ok = _inset_packed(np.concatenate(hulls).astype(float), sizes, d)
-    ends = np.cumsum(sizes)
-    return [W[e - n:e] if good else None for e, n, good in zip(ends, sizes, ok, strict=True)]
 
 
 @lru_cache(maxsize=1024)
@@ -156,15 +109,6 @@ class SilhouetteRenderer:
             raise ValueError(msg)
         return p
 
-    def _part_transforms(self, pose: np.ndarray) -> FloatArray:
-        T: FloatArray = segment_stack_one(self.pose_array(pose), self.body)[self.seg_of_part]
-        return T  # (16, 4, 4) segment -> ground
-
-    def world_points(self, pose: np.ndarray) -> FloatArray:
-        """Surface samples of every part in the ground frame, ``(16, M, 3)`` (m)."""
-        T = self._part_transforms(pose)
-        return self.points @ T[:, :3, :3].transpose(0, 2, 1) + T[:, None, :3, 3]
-
     def project(self, pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Project every part's surface samples.
 
@@ -181,35 +125,6 @@ class SilhouetteRenderer:
         """
         return raster.project(self.pose_array(pose), self.dims, self.seg_of_part, self.points, self.P)
 
-    def _project_np(self, pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """:meth:`project` by numpy (the label images keep the rounding they were made with)."""
-        A = np.matmul(self.P, self._part_transforms(pose))  # (16, 3, 4): segment -> pixel-homogeneous
-        h = np.matmul(self.points, A[:, :, :3].transpose(0, 2, 1)) + A[:, None, :, 3]
-        z = h[..., 2]
-        uv = h[..., :2] / np.maximum(z, MIN_DEPTH_M)[..., None] + 0.5
-        return uv, z
-
-    def hulls(self, pose: np.ndarray, *, inset_px: float = 0.0) -> list[np.ndarray | None]:
-        """Convex hull of each part's image, ``(K, 2)`` float in corner-origin pixels, or None if not drawable.
-
-        ``inset_px`` moves every edge inward by that distance (:meth:`render_labels` uses 0.5).
-        """
-        uv, z = self._project_np(pose)
-        return self._hulls(uv, z, inset_px)
-
-    @staticmethod
-    def _hulls(uv: np.ndarray, z: np.ndarray, inset_px: float) -> list[np.ndarray | None]:
-        keep = [i for i in range(uv.shape[0]) if z[i].min() > MIN_DEPTH_M]
-        hl = [cv2.convexHull(uv[i].astype(np.float32)).reshape(-1, 2).astype(float) for i in keep]
-        out: list[np.ndarray | None] = [None] * uv.shape[0]
-        if not hl:
-            return out
-        if inset_px:
-            hl = _inset(hl, inset_px)
-        for i, h in zip(keep, hl, strict=True):
-            out[i] = h
-        return out
-
     def bbox(self, pose: np.ndarray, *, margin_px: int = 0) -> tuple[int, int, int, int]:
         """Integer ROI ``(x0, y0, width, height)`` holding the whole projected body (may exceed the image)."""
         uv, z = self.project(pose)
@@ -222,22 +137,20 @@ class SilhouetteRenderer:
             x0, y0, (h, w) = 0, 0, self.shape
         else:
             x0, y0, w, h = _check_roi(roi)
+        img = np.zeros((h, w), np.uint8)
+        uv, z = self.project(pose)
         if not labels:
-            img = np.zeros((h, w), np.uint8)
-            uv, z = self.project(pose)
             _fill_silhouette(img, uv, z, x0, y0)
             return img
-        uv, z = self._project_np(pose)
-        img = np.zeros((h, w), np.uint8)
-        off = (x0 + 0.5, y0 + 0.5)
-        hulls = self._hulls(uv, z, _INSET_PX)
-        order = np.argsort(-z.mean(axis=1))
-        for i in order:
-            hull = hulls[i]
-            if hull is None:
-                continue
-            fixed = np.rint((hull - np.array(off)) * _SCALE).astype(np.int32)
-            cv2.fillConvexPoly(img, fixed, int(i) + 1, lineType=cv2.LINE_8, shift=_SHIFT)
+        V, sizes, parts = raster.hulls_packed(uv, z)
+        fixed, ok = raster.inset_fixed(V, sizes, _INSET_PX, x0 + 0.5, y0 + 0.5, _SCALE)
+        ends = np.cumsum(sizes)
+        hull_of = {int(i): k for k, i in enumerate(parts)}
+        for i in np.argsort(-z.mean(axis=1)):  # far to near
+            k = hull_of.get(int(i))
+            if k is not None and ok[k]:
+                cv2.fillConvexPoly(img, fixed[ends[k] - sizes[k]:ends[k]], int(i) + 1, lineType=cv2.LINE_8,
+                                   shift=_SHIFT)
         return img
 
     def render(self, pose: np.ndarray, *, roi: tuple[int, int, int, int] | None = None) -> np.ndarray:
@@ -298,16 +211,11 @@ class SilhouetteRenderer:
         return self._draw(pose, roi, labels=True)
 
 
-_warm = False
-
-
+@cache
 def warm_up() -> None:
     """Compile (or load from numba's cache) the kernels of the silhouette render and the template alignment now,
     with the argument types the fitter uses, so that a node's first frames do not wait for them (once per
     process; a few seconds on a machine's first run, well under one after)."""
-    global _warm  # noqa: PLW0603 - once per process
-    if _warm:
-        return
     r = SilhouetteRenderer(BodyShape.from_height(1.7), CameraModel.default(64, 48), n_theta=3, n_phi=4)
     pose = np.zeros(12)
     pose[1], pose[2] = 5.0, 0.9
@@ -315,7 +223,6 @@ def warm_up() -> None:
     raster.slide_ppm(pose, r.P)
     lp, rp = raster.slide_reach(m, bx, 1, 0.5, 1)
     raster.best_slide(np.zeros(lp + rp + 1, np.float32), m, bx - lp, r.shape[1], 1)
-    _warm = True
 
 
 def rqi(model_mask: np.ndarray, silhouette: np.ndarray) -> float:

@@ -189,19 +189,6 @@ def test_closed_chain_errors():
         closed_chain_hip_angle(0.5, 0.9, knee_flex_rad=0.2)
 
 
-def test_scalar_fast_path_matches_vectorised():
-    from gait_fitter.kinematics import segment_transforms_one
-
-    rng = np.random.default_rng(5)
-    for _ in range(5):
-        p = rng.uniform(-1.0, 1.0, size=12)
-        fast = segment_transforms_one(p, BODY)
-        ref = forward_kinematics(p, BODY).segment_transforms
-        assert set(fast) == set(ref)
-        for k in ref:
-            np.testing.assert_allclose(fast[k], ref[k], atol=1e-12)
-
-
 @settings(max_examples=60, deadline=None)
 @given(angles=st.lists(st.floats(-1.2, 1.2), min_size=8, max_size=8), yaw=st.floats(-4, 4),
        side=st.sampled_from('lr'), x=st.floats(-5, 5), y=st.floats(-5, 5))

@@ -7,9 +7,9 @@ import pytest
 from gait_common.camera import CameraModel
 from gait_fitter import raster
 from gait_fitter.body import BodyShape
-from gait_fitter.kinematics import segment_stack_one
+from gait_fitter.kinematics import SEGMENT_ORDER, forward_kinematics
 from gait_fitter.motion import MotionModel
-from gait_fitter.render import _INSET_PX, _SCALE, SilhouetteRenderer, _inset_packed
+from gait_fitter.render import _INSET_PX, _SCALE, SilhouetteRenderer
 
 BODY = BodyShape.from_height(1.75, trunk_lean_rad=0.1)
 
@@ -22,19 +22,46 @@ def poses(n=6, seed=3):
         yield np.r_[rng.uniform(-1, 1), rng.uniform(4, 6), 0.9, rng.uniform(-0.5, 0.5), a]
 
 
-def test_segments_match_the_numpy_chain():
+def inset_reference(V, sizes, d):
+    """Every edge of each packed convex polygon moved inward by ``d``, one polygon at a time."""
+    W, ok, e = np.empty_like(V), [], 0
+    for n in sizes:
+        P = V[e:e + n]
+        area2 = np.sum(P[:, 0] * np.roll(P[:, 1], -1) - P[:, 1] * np.roll(P[:, 0], -1))
+        edge = np.roll(P, -1, axis=0) - P
+        edge /= np.maximum(np.hypot(edge[:, 0], edge[:, 1]), 1e-9)[:, None]
+        n_out = np.sign(area2 if area2 else 1.0) * np.stack([-edge[:, 1], edge[:, 0]], axis=1)
+        n_in = np.roll(n_out, 1, axis=0)
+        k = d / np.maximum(1.0 + np.sum(n_in * n_out, axis=1), 0.2)
+        Q = P + k[:, None] * (n_in + n_out)
+        area2_q = np.sum(Q[:, 0] * np.roll(Q[:, 1], -1) - Q[:, 1] * np.roll(Q[:, 0], -1))
+        W[e:e + n] = Q
+        ok.append(n >= 3 and area2 * area2_q > 0 and abs(area2_q) < abs(area2))
+        e += n
+    return W, np.array(ok)
+
+
+def test_segments_match_forward_kinematics():
     r = SilhouetteRenderer(BODY, CameraModel.default(320, 240))
     for p in poses():
-        np.testing.assert_allclose(raster.segments(p, r.dims), segment_stack_one(p, BODY), atol=1e-12)
+        ref = forward_kinematics(p, BODY).segment_transforms
+        T = raster.segments(p, r.dims)
+        for i, name in enumerate(SEGMENT_ORDER):
+            np.testing.assert_allclose(T[i], ref[name], atol=1e-12)
 
 
-def test_projection_matches_numpy():
-    r = SilhouetteRenderer(BODY, CameraModel.default(320, 240))
+def test_projection_matches_the_camera_of_forward_kinematics():
+    cam = CameraModel.default(320, 240)
+    r = SilhouetteRenderer(BODY, cam)
     for p in poses():
         uv, z = r.project(p)
-        uv0, z0 = r._project_np(p)
-        np.testing.assert_allclose(uv, uv0, atol=1e-9)
-        np.testing.assert_allclose(z, z0, atol=1e-12)
+        segs = forward_kinematics(p, BODY).segment_transforms
+        for i, part in enumerate(BODY.parts):
+            T = segs[part.segment]
+            world = r.points[i] @ T[:3, :3].T + T[:3, 3]
+            uv0, z0 = cam.project(world)
+            np.testing.assert_allclose(uv[i], uv0, atol=1e-8)
+            np.testing.assert_allclose(z[i], z0, atol=1e-12)
 
 
 @pytest.mark.parametrize('seed', range(8))
@@ -59,14 +86,14 @@ def test_hull_of_collinear_or_equal_points_is_degenerate():
     assert raster.hull(np.ones(4), np.ones(4), idx) == 1
 
 
-def test_inset_fixed_matches_the_numpy_inset():
+def test_inset_fixed_matches_a_reference_inset():
     r = SilhouetteRenderer(BODY, CameraModel.default(320, 240))
     for p in poses():
         uv, z = r.project(p)
         V, sizes, parts = raster.hulls_packed(uv, z)
         assert list(parts) == list(range(16))
         fixed, ok = raster.inset_fixed(V, sizes, _INSET_PX, 10.5, 20.5, _SCALE)
-        W, ok0 = _inset_packed(V, sizes, _INSET_PX)
+        W, ok0 = inset_reference(V, sizes, _INSET_PX)
         np.testing.assert_array_equal(ok, ok0)
         ref = np.rint((W - (10.5, 20.5)) * _SCALE).astype(np.int32)
         assert np.abs(fixed.astype(int) - ref).max() <= 1  # one 1/16 pixel at most (a rounding tie)

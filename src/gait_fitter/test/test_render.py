@@ -87,8 +87,6 @@ def test_labels_cover_mask_and_painter_order():
     p = walking_pose(0.1)
     mask, lab = r.render(p), r.render_labels(p)
     assert lab.dtype == np.uint8 and mask.dtype == bool
-    # the labels' union is the silhouette: the same hulls and fixed-point vertices (computed by numpy and
-    # cv2.convexHull there, by the compiled kernels here)
     np.testing.assert_array_equal(lab > 0, mask)
     assert set(np.unique(lab)) <= set(range(17))
     # Walking toward +x the right side (-y) is nearer the camera: the right thigh overwrites the pelvis
