@@ -184,6 +184,7 @@ class Chain:
 
         from gait_bringup.live import CHAIN, NodeProcesses
         from gait_bringup.play import Player
+        from gait_bringup.readiness import ChainWatch
         from gait_common.node_util import QOS_STREAM
 
         env = dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN_ID), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
@@ -196,6 +197,7 @@ class Chain:
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=DOMAIN_ID)
         self.node = rclpy.create_node('gait_fault_test', context=self.context)
+        self.watch = ChainWatch(self.node)
         self.player = Player(self.node, qos=player_qos)
         self.lock = threading.Lock()
         self.statuses: list[int] = []
@@ -216,19 +218,25 @@ class Chain:
         self.thread = threading.Thread(target=self.executor.spin, daemon=True)
         self.thread.start()
 
-    def wait_up(self, bag, timeout: float = 60.0) -> None:
+    def wait_up(self, bag, timeout: float = 60.0, *, matched: bool = True) -> None:
+        """Until the graph is complete and, with ``matched``, every link matched (as the nodes report it)."""
+        from gait_bringup.readiness import chain_topics
+
         self.player.prepare(bag)
         deadline = time.monotonic() + timeout
+        unmatched = ['the graph itself is not complete']
         while time.monotonic() < deadline:
-            # Graph counts (matched or not: with mismatched QoS nothing ever matches).
+            # Graph counts first (with mismatched QoS nothing ever matches: matched=False).
             if self.node.count_subscribers('/' + names.TOPIC_IMAGE) >= 1 \
                     and self.node.count_subscribers('/' + names.TOPIC_MASK) >= 3 \
                     and self.node.count_publishers('/' + names.TOPIC_STATUS) >= 1:
-                return
+                unmatched = self.watch.unmatched(chain_topics()) if matched else []
+                if not unmatched:
+                    return
             dead = {n: p.poll() for n, p in self.procs.procs.items() if p.poll() is not None}
             assert not dead, (dead, self.logs())
             time.sleep(0.1)
-        pytest.fail(f'the chain did not come up in {timeout} s: {self.logs()}')
+        pytest.fail(f'the chain did not come up in {timeout} s (unmatched: {unmatched}): {self.logs()}')
 
     def logs(self) -> dict[str, str]:
         return {p.name.removesuffix('.log'): p.read_text(errors='replace') for p in self.log_dir.glob('*.log')}
@@ -250,8 +258,7 @@ def test_best_effort_input_with_reliable_internal_streams(default_bag, fast_para
     n = len(bag[names.TOPIC_IMAGE])
     chain = Chain(tmp_path, fast_params, 'sensor_data', 'sensor_data')
     try:
-        chain.wait_up(default_bag)
-        time.sleep(1.0)  # best effort has no history for late joiners: let every match settle
+        chain.wait_up(default_bag)  # every link matched: best effort has no history for late joiners
         chain.player.play(default_bag, rate=1.0)
         last, changed = -1, time.monotonic()
         while time.monotonic() - changed < 5.0:
@@ -281,7 +288,7 @@ def test_mismatched_qos_is_reported_not_silent(default_bag, fast_params, tmp_pat
     """A best-effort publisher cannot feed a reliable subscription: each node says so in its log."""
     chain = Chain(tmp_path, fast_params, 'reliable', 'sensor_data')
     try:
-        chain.wait_up(default_bag)
+        chain.wait_up(default_bag, matched=False)
         deadline = time.monotonic() + 15.0
         while time.monotonic() < deadline:
             logs = chain.logs()

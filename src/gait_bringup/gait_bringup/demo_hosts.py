@@ -149,6 +149,7 @@ def play_when_ready(bag: str, rate: float, timeout_s: float) -> int:
     import rclpy
 
     from gait_bringup.play import Player
+    from gait_bringup.readiness import ChainWatch, chain_topics
     from gait_common.node_util import QOS_STREAM
     from gait_msgs.msg import FrameStatus
 
@@ -166,6 +167,8 @@ def play_when_ready(bag: str, rate: float, timeout_s: float) -> int:
     # every node subscribed to the player and to its upstream node, the recorder to each output
     need_subs = {'/' + names.TOPIC_TRACKS: 2, '/' + names.TOPIC_CYCLE: 2, '/' + names.TOPIC_JOINT_STATES: 1,
                  '/' + names.TOPIC_STATUS: 2, '/' + names.TOPIC_KEY_FRAMES: 1, '/' + names.TOPIC_FOOTPRINTS: 1}
+    watch = ChainWatch(node)
+    unmatched = ['the graph itself is not complete']
     deadline = time.monotonic() + timeout_s
     code = 0
     try:
@@ -176,12 +179,13 @@ def play_when_ready(bag: str, rate: float, timeout_s: float) -> int:
                 all(node.count_subscribers(t) >= n for t, n in need_subs.items()) and \
                 node.count_publishers('/' + names.TOPIC_STATUS) >= 1
             if ok:
-                end = time.monotonic() + 1.0  # endpoint matching trails graph discovery a little
-                while time.monotonic() < end:
-                    rclpy.spin_once(node, timeout_sec=0.05)
-                break
+                # the graph is complete; now every link matched on both sides, as the nodes report it
+                unmatched = watch.unmatched(chain_topics())
+                if not unmatched:
+                    break
             if time.monotonic() > deadline:
-                print(f'player: the graph did not come up within {timeout_s} s', file=sys.stderr)
+                print(f'player: the graph did not come up within {timeout_s} s (unmatched: {"; ".join(unmatched)})',
+                      file=sys.stderr)
                 return 1
         print('player: graph matched; playing', flush=True)
         import threading

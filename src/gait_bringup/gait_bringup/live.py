@@ -18,6 +18,7 @@ from pathlib import Path
 from gait_bringup.bagio import BagWriter
 from gait_bringup.pipeline import default_params_file
 from gait_bringup.play import Player
+from gait_bringup.readiness import ChainWatch, chain_topics
 from gait_bringup.record import Recorder
 from gait_bringup.summary import RunSummary
 from gait_common import names
@@ -143,6 +144,7 @@ def run_live(bag, out_bag, *, params_file=None, rate: float = 1.0, domain_id: in
         play_node = rclpy.create_node('gait_live_player', context=context)
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(rec_node)
+        watch = ChainWatch(rec_node)
         player = Player(play_node, qos='reliable')
         player.prepare(bag)
         image_topic = '/' + names.TOPIC_IMAGE
@@ -180,9 +182,11 @@ def run_live(bag, out_bag, *, params_file=None, rate: float = 1.0, domain_id: in
             rec = Recorder(rec_node, writer, list(OUTPUT_TYPES), types=OUTPUT_TYPES, on_message=on_message)
             # Discovery: every node subscribed to what the player publishes and to its upstream node,
             # every output has a publisher. Volatile streams lose what is sent before a match.
+            # Then every link matched on both sides, as each node reports it (ChainWatch).
             deadline = time.monotonic() + discovery_timeout_s
             need = {image_topic: 1, '/' + names.TOPIC_MASK: 3}
             internal = {'/' + names.TOPIC_TRACKS: 2, '/' + names.TOPIC_CYCLE: 2}  # next node + recorder
+            unmatched = ['the graph itself is not complete']
             while time.monotonic() < deadline:
                 executor.spin_once(timeout_sec=0.05)
                 subs_ok = all(player.publishers[t].get_subscription_count() >= n
@@ -191,14 +195,13 @@ def run_live(bag, out_bag, *, params_file=None, rate: float = 1.0, domain_id: in
                 pubs_ok = all(s.get_publisher_count() >= 1 for t, s in rec.subs.items()
                               if t != '/' + names.TOPIC_MODEL_MASK)
                 if subs_ok and chain_ok and pubs_ok:
-                    # Graph discovery runs slightly ahead of endpoint matching: give it a moment.
-                    settle_end = time.monotonic() + 0.5
-                    while time.monotonic() < settle_end:
-                        executor.spin_once(timeout_sec=0.05)
-                    break
+                    unmatched = watch.unmatched(chain_topics())
+                    if not unmatched:
+                        break
             else:
                 dead = {n: p.poll() for n, p in procs.procs.items() if p.poll() is not None}
-                msg = f'the node chain did not come up within {discovery_timeout_s} s (exited: {dead})'
+                msg = (f'the node chain did not come up within {discovery_timeout_s} s (exited: {dead}; '
+                       f'unmatched: {"; ".join(unmatched)})')
                 raise RuntimeError(msg)
 
             progress = {'images': 0, 'done': False}

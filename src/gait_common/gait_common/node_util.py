@@ -363,6 +363,31 @@ class SerialWorker:
         return d
 
 
+#: Topics of every node, not of the stage: left out of :func:`matched_counts`.
+SYSTEM_TOPICS = frozenset({'/rosout', '/parameter_events', '/diagnostics'})
+#: /diagnostics keys of :func:`matched_counts`, followed by the topic's resolved name.
+MATCHED_SUBSCRIBERS, MATCHED_PUBLISHERS = 'matched_subscribers:', 'matched_publishers:'
+
+
+def matched_counts(node) -> dict[str, int]:
+    """How many endpoints DDS has matched to each of ``node``'s own: ``matched_subscribers:<topic>`` per
+    publisher, ``matched_publishers:<topic>`` per subscription.
+
+    The ROS graph lists an endpoint as soon as its node is discovered, and matching follows later, by up to
+    seconds on a loaded machine: a volatile stream loses what is published before it. Only the node itself
+    knows its side of each match, so it reports it here, and a harness compares these counts with the graph
+    (:class:`gait_bringup.readiness.ChainWatch`) before it plays anything.
+    """
+    d: dict[str, int] = {}
+    endpoints = [(MATCHED_SUBSCRIBERS, p.topic_name, p.get_subscription_count) for p in node.publishers]
+    endpoints += [(MATCHED_PUBLISHERS, s.topic_name, s.get_publisher_count) for s in node.subscriptions]
+    for prefix, topic, count in endpoints:
+        if topic not in SYSTEM_TOPICS:
+            key, n = prefix + topic, count()
+            d[key] = min(d.get(key, n), n)  # two endpoints on one topic: the less matched one
+    return d
+
+
 class Diagnostics:
     """Publishes one DiagnosticStatus on /diagnostics at a fixed rate from a callable of key values."""
 
@@ -704,6 +729,7 @@ class StageNode(Node, Generic[P]):
         camera_error = getattr(self.processor, 'camera_error', '')
         if camera_error:
             d['camera'] = camera_error
+        d.update(matched_counts(self))
         return d
 
     def destroy_node(self) -> None:

@@ -250,3 +250,34 @@ def test_shared_only_keys_are_those_of_wildcard_sections_not_named_for_the_node(
     argv = ['tracker', '--ros-args', '--params-file', str(f), '-p', 'sync_window_s:=0.2']
     # window_px is named for this node (/**/gait_tracker), sync_window_s given with -p: those are its own.
     assert shared_only_keys(Named(), argv) == {'camera_height_m', 'events.min_prominence_px'}
+
+
+def test_matched_counts_are_the_nodes_own_matches_and_leave_out_the_system_topics():
+    import os
+
+    import rclpy
+    from std_msgs.msg import String
+
+    from gait_common.node_util import QOS_STREAM, matched_counts
+
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=200 + os.getpid() % 30)
+    try:
+        a = rclpy.create_node('gait_match_a', context=context)
+        b = rclpy.create_node('gait_match_b', context=context)
+        a.create_publisher(String, 'gait_test/out', QOS_STREAM)
+        a.create_subscription(String, 'gait_test/in', lambda _m: None, QOS_STREAM)
+        a.create_publisher(String, '/diagnostics', 10)
+        assert matched_counts(a) == {'matched_subscribers:/gait_test/out': 0, 'matched_publishers:/gait_test/in': 0}
+        b.create_subscription(String, 'gait_test/out', lambda _m: None, QOS_STREAM)
+        b.create_subscription(String, 'gait_test/out', lambda _m: None, QOS_STREAM)
+        deadline = time.monotonic() + 10.0
+        while matched_counts(a)['matched_subscribers:/gait_test/out'] < 2 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert matched_counts(a) == {'matched_subscribers:/gait_test/out': 2, 'matched_publishers:/gait_test/in': 0}
+        b.create_publisher(String, 'gait_test/in', QOS_STREAM)
+        while matched_counts(a)['matched_publishers:/gait_test/in'] < 1 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert matched_counts(a)['matched_publishers:/gait_test/in'] == 1
+    finally:
+        rclpy.try_shutdown(context=context)

@@ -211,6 +211,7 @@ def run(bag, *, kind: str = 'chain', rate: float = 1.0, bag_fps: float = 30.0, n
 
     from gait_bringup.pipeline import default_params_file
     from gait_bringup.play import Player
+    from gait_bringup.readiness import ChainWatch, chain_topics
     from gait_msgs.msg import FrameStatus, KeyFrame
 
     if kind not in KINDS:
@@ -276,10 +277,13 @@ def run(bag, *, kind: str = 'chain', rate: float = 1.0, bag_fps: float = 30.0, n
             subs[names.TOPIC_KEY_FRAMES] = node.create_subscription(KeyFrame, names.TOPIC_KEY_FRAMES, on_kf,
                                                                     qos, raw=True)
         # Ready: the nodes subscribe to what is played, their outputs reach us, and the links between
-        # them exist in the graph (then a short grace period for those endpoints to match).
+        # them exist in the graph. Then the stage nodes' links matched on both sides, as they report it
+        # (ChainWatch); the relays report nothing, so they get a grace period for their endpoints to match.
         image_topic, mask_topic = INPUT_TOPICS[0], INPUT_TOPICS[1]
         links = ([names.TOPIC_TRACKS, names.TOPIC_CYCLE] if kind in ('chain', 'chain:refined', 'relay:chain')
                  else ['relay/image_1', 'relay/image_2'])
+        watch = ChainWatch(node) if kind in ('chain', 'chain:refined') else None
+        unmatched = ['the graph itself is not complete']
         deadline = time.monotonic() + discovery_timeout_s
         while True:
             executor.spin_once(timeout_sec=0.05)
@@ -289,12 +293,15 @@ def run(bag, *, kind: str = 'chain', rate: float = 1.0, bag_fps: float = 30.0, n
                   and all(node.count_publishers('/' + t) >= 1 and node.count_subscribers('/' + t) >= 1
                           for t in links))
             if ok:
-                break
+                unmatched = watch.unmatched(chain_topics()) if watch is not None else []
+                if not unmatched:
+                    break
             dead = {n: p.poll() for n, p in procs.procs.items() if p.poll() is not None}
             if dead or time.monotonic() > deadline:
-                msg = f'the {kind} processes did not come up within {discovery_timeout_s} s (exited: {dead})'
+                msg = (f'the {kind} processes did not come up within {discovery_timeout_s} s (exited: {dead}; '
+                       f'unmatched: {"; ".join(unmatched)})')
                 raise RuntimeError(msg)
-        t_grace = time.monotonic() + 1.0
+        t_grace = time.monotonic() + (0.0 if watch is not None else 1.0)
         while time.monotonic() < t_grace:
             executor.spin_once(timeout_sec=0.05)
         cpu_ready = procs.cpu()

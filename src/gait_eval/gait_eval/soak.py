@@ -419,6 +419,7 @@ def run_soak(*, minutes: float = 10.0, fps: float = 30.0, burst: bool = False, b
 
     from gait_bringup.live import CHAIN, NodeProcesses, find_executable
     from gait_bringup.pipeline import default_params_file
+    from gait_bringup.readiness import ChainWatch, chain_topics
 
     started = datetime.datetime.now(datetime.UTC).strftime('%Y-%m-%d %H:%M UTC')
     t_begin = time.monotonic()
@@ -461,13 +462,19 @@ def run_soak(*, minutes: float = 10.0, fps: float = 30.0, burst: bool = False, b
         executor.add_node(mon_node)
         spin = threading.Thread(target=executor.spin, daemon=True)
         spin.start()
+        # Ready: the graph complete (the recorder subscribed to each recorded stream, the next node to each
+        # link), then every link matched on both sides as the nodes report it.
+        watch = ChainWatch(mon_node)
         deadline = time.monotonic() + 60.0
+        unmatched = ['the graph itself is not complete']
         while time.monotonic() < deadline:
             if (player.pub_image.get_subscription_count() >= 1 and player.pub_mask.get_subscription_count() >= 3
                     and monitor.sub_status.get_publisher_count() >= 1
                     and all(play_node.count_subscribers('/' + t) >= (1 if t == names.TOPIC_JOINT_STATES else 2)
                             for t in RECORDED)):
-                break
+                unmatched = watch.unmatched(chain_topics())
+                if not unmatched:
+                    break
             dead = {n: p.poll() for n, p in procs.procs.items() if p.poll() is not None}
             if recorder.poll() is not None:
                 dead['record'] = recorder.returncode
@@ -475,7 +482,8 @@ def run_soak(*, minutes: float = 10.0, fps: float = 30.0, burst: bool = False, b
                 raise RuntimeError(f'node processes exited during start-up: {dead} (logs in {log_dir})')
             time.sleep(0.1)
         else:
-            raise RuntimeError(f'the node chain did not come up within 60 s (logs in {log_dir})')
+            raise RuntimeError(f'the node chain did not come up within 60 s (unmatched: {"; ".join(unmatched)}; '
+                               f'logs in {log_dir})')
         sampler.start()
 
         def stop_if_dead() -> bool:

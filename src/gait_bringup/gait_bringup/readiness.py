@@ -1,0 +1,78 @@
+"""Is the node chain matched end to end? The graph says who exists; each node's /diagnostics says who it matched.
+
+A harness that plays into the graph (``demo``, the live runs, the soak, the benches) must not start before
+every link is matched: the streams are volatile, so what a node publishes before DDS has matched a reader is
+never delivered to it. The ROS graph shows an endpoint as soon as its node is discovered, and the matching
+can trail it by seconds on a loaded machine (measured: the keyframes node had matched 1 of 2 readers of
+gait/cycle when it published its first cycle, 1.6 s after the graph showed both, and the fitter never saw
+the first 27 frames). The graph cannot show the other processes' side of a match, so every stage node
+reports its matched counts on /diagnostics (:func:`gait_common.node_util.matched_counts`) and
+:class:`ChainWatch` compares them with the graph.
+"""
+
+from __future__ import annotations
+
+import threading
+
+from diagnostic_msgs.msg import DiagnosticArray
+
+from gait_common.node_util import MATCHED_PUBLISHERS, MATCHED_SUBSCRIBERS
+
+#: The stage nodes of the chain, by node name.
+CHAIN_NODES = ('gait_tracker', 'gait_keyframes', 'gait_fitter')
+
+
+class ChainWatch:
+    """Follows the stage nodes' /diagnostics on ``node`` (which the caller spins) and says what is unmatched.
+
+    :meth:`unmatched` is empty when each node has reported, and each of its endpoints on ``topics`` has
+    matched at least as many endpoints as the graph now shows on the other side. The reports are at most a
+    diagnostics period (1 s) old, and the graph only grows while a harness starts up, so a report that
+    covers the graph now covered it then.
+    """
+
+    def __init__(self, node, nodes: tuple[str, ...] = CHAIN_NODES) -> None:
+        self.node = node
+        self.nodes = tuple(nodes)
+        self._lock = threading.Lock()
+        self._reports: dict[str, dict[str, str]] = {}
+        self.sub = node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, 10)
+
+    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+        for st in msg.status:
+            if st.name in self.nodes:
+                with self._lock:
+                    self._reports[st.name] = {kv.key: kv.value for kv in st.values}
+
+    def unmatched(self, topics) -> list[str]:
+        """Each node not heard from yet, and each of its endpoints on ``topics`` (resolved names, such as
+        ``/gait/cycle``) that has matched fewer endpoints than the graph lists on the other side."""
+        wanted = set(topics)
+        with self._lock:
+            reports = dict(self._reports)
+        problems: list[str] = []
+        for name in self.nodes:
+            report = reports.get(name)
+            if report is None:
+                problems.append(f'{name}: no /diagnostics received yet')
+                continue
+            for key, value in report.items():
+                for prefix, in_graph, other in ((MATCHED_SUBSCRIBERS, self.node.count_subscribers, 'readers'),
+                                                (MATCHED_PUBLISHERS, self.node.count_publishers, 'writers')):
+                    topic = key[len(prefix):]
+                    if not key.startswith(prefix) or topic not in wanted:
+                        continue
+                    listed = in_graph(topic)
+                    if int(value) < listed:
+                        problems.append(f'{name}: {topic} matched to {value} of the {listed} {other} in the graph')
+        return problems
+
+
+def chain_topics() -> tuple[str, ...]:
+    """The resolved names of the chain's streams (inputs, links between the nodes, outputs)."""
+    from gait_common import names
+
+    return tuple('/' + t for t in (names.TOPIC_IMAGE, names.TOPIC_MASK, names.TOPIC_CAMERA_INFO, names.TOPIC_TRACKS,
+                                   names.TOPIC_CYCLE, names.TOPIC_KEY_FRAMES, names.TOPIC_FOOTPRINTS,
+                                   names.TOPIC_JOINT_STATES, names.TOPIC_MODEL_MASK, names.TOPIC_STATUS,
+                                   names.TOPIC_MARKERS, names.TOPIC_ROBOT_DESCRIPTION))
