@@ -242,13 +242,13 @@ class Chain:
         return {p.name.removesuffix('.log'): p.read_text(errors='replace') for p in self.log_dir.glob('*.log')}
 
     def close(self) -> dict[str, int]:
-        import rclpy
+        from gait_bringup.live import close_context
 
         try:
             self.executor.shutdown(timeout_sec=2)
         finally:
             codes = self.procs.stop()
-            rclpy.try_shutdown(context=self.context)
+            close_context(self.context, [self.node])  # its best-effort player must not outlive the test
         return codes
 
 

@@ -101,6 +101,20 @@ class NodeProcesses:
         return codes
 
 
+def close_context(context, nodes) -> None:
+    """Destroy ``nodes``, then shut ``context`` down. A shut-down context whose nodes were not destroyed keeps
+    its DDS participant, and with it every endpoint of those nodes in the graph of the later runs in this
+    process."""
+    import contextlib
+
+    import rclpy
+
+    for node in nodes:
+        with contextlib.suppress(Exception):  # already gone: nothing more to release
+            node.destroy_node()
+    rclpy.try_shutdown(context=context)
+
+
 def run_live(bag, out_bag, *, params_file=None, rate: float = 1.0, domain_id: int | None = None,
              overwrite: bool = True, settle_s: float = 6.0, linger_s: float = 3.0, discovery_timeout_s: float = 30.0,
              extra_node_args=(), during=None) -> LiveResult:
@@ -139,9 +153,11 @@ def run_live(bag, out_bag, *, params_file=None, rate: float = 1.0, domain_id: in
     first_js: dict[str, float | None] = {'t': None}
     lock = threading.Lock()
     cycle_raw: dict[str, bytes] = {}
+    nodes = []
     try:
         rec_node = rclpy.create_node('gait_live_recorder', context=context)
         play_node = rclpy.create_node('gait_live_player', context=context)
+        nodes += [rec_node, play_node]
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(rec_node)
         watch = ChainWatch(rec_node)
@@ -255,7 +271,7 @@ def run_live(bag, out_bag, *, params_file=None, rate: float = 1.0, domain_id: in
         published = dict(player.published)
     finally:
         codes = procs.stop()
-        rclpy.try_shutdown(context=context)
+        close_context(context, nodes)
     logs = {name: (log_dir / f'{name}.log').read_text(errors='replace') for name in procs.procs}
     first_out = first_js['t'] - min(published_stamps.values()) \
         if first_js['t'] is not None and published_stamps else None

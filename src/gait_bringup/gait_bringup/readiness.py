@@ -15,6 +15,7 @@ from __future__ import annotations
 import threading
 
 from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.qos import QoSCompatibility, qos_check_compatible
 
 from gait_common.node_util import MATCHED_PUBLISHERS, MATCHED_SUBSCRIBERS
 
@@ -25,9 +26,10 @@ CHAIN_NODES = ('gait_tracker', 'gait_keyframes', 'gait_fitter')
 class ChainWatch:
     """Follows the stage nodes' /diagnostics on ``node`` (which the caller spins) and says what is unmatched.
 
-    :meth:`unmatched` is empty when each node has reported, and each of its endpoints on ``topics`` has
-    matched at least as many endpoints as the graph now shows on the other side. The reports are at most a
-    diagnostics period (1 s) old, and the graph only grows while a harness starts up, so a report that
+    :meth:`unmatched` is empty when each node has reported, and each of its endpoints on the topics asked
+    about has matched at least as many endpoints as the graph now lists on the other side with a compatible
+    QoS (a best-effort writer never matches a reliable reader, and must not be waited for). The reports are at
+    most a diagnostics period (1 s) old, and the graph only grows while a harness starts up, so a report that
     covers the graph now covered it then.
     """
 
@@ -57,16 +59,33 @@ class ChainWatch:
                 problems.append(f'{name}: no /diagnostics received yet')
                 continue
             for key, value in report.items():
-                for prefix, in_graph, other in ((MATCHED_SUBSCRIBERS, self.node.count_subscribers, 'readers'),
-                                                (MATCHED_PUBLISHERS, self.node.count_publishers, 'writers')):
+                for prefix, writes, other in ((MATCHED_SUBSCRIBERS, True, 'readers'),
+                                              (MATCHED_PUBLISHERS, False, 'writers')):
                     topic = key[len(prefix):]
                     if not key.startswith(prefix) or topic not in wanted:
                         continue
-                    listed = in_graph(topic)
+                    listed = self.compatible_peers(name, topic, writes=writes)
                     if int(value) < listed:
                         problems.append(f'{name}: {topic} matched to {value} of the {listed} {other} in the graph')
         return problems
 
+    def compatible_peers(self, name: str, topic: str, *, writes: bool) -> int:
+        """How many endpoints of other nodes on ``topic`` the graph lists that can match ``name``'s endpoint
+        there (its publisher if ``writes``, else its subscription)."""
+        pubs = self.node.get_publishers_info_by_topic(topic)
+        subs = self.node.get_subscriptions_info_by_topic(topic)
+        own, peers = (pubs, subs) if writes else (subs, pubs)
+        mine = [e.qos_profile for e in own if e.node_name == name]
+        if not mine:
+            return 0
+        n = 0
+        for e in peers:
+            if e.node_name == name:
+                continue
+            writer, reader = (mine[0], e.qos_profile) if writes else (e.qos_profile, mine[0])
+            if qos_check_compatible(writer, reader)[0] != QoSCompatibility.ERROR:
+                n += 1
+        return n
 
 def chain_topics() -> tuple[str, ...]:
     """The resolved names of the chain's streams (inputs, links between the nodes, outputs)."""

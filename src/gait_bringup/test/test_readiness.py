@@ -1,17 +1,29 @@
-"""ChainWatch: the stage nodes' matched counts (from /diagnostics) against the graph."""
+"""ChainWatch: the stage nodes' matched counts (from /diagnostics) against the QoS-compatible graph."""
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.qos import qos_profile_sensor_data
 
 from gait_bringup.readiness import CHAIN_NODES, ChainWatch, chain_topics
+from gait_common.node_util import QOS_INPUT_KEEP_ALL, QOS_INPUT_RELIABLE, QOS_STREAM
+
+
+@dataclass
+class Endpoint:
+    node_name: str
+    topic: str
+    writes: bool
+    qos_profile: object
 
 
 class Graph:
-    """A node as ChainWatch uses it: one subscription, and the graph's endpoint counts."""
+    """A node as ChainWatch uses it: one subscription, and the graph's endpoints with their QoS."""
 
-    def __init__(self, subscribers: dict[str, int], publishers: dict[str, int]) -> None:
-        self.subscribers, self.publishers = subscribers, publishers
+    def __init__(self, endpoints: list[Endpoint]) -> None:
+        self.endpoints = endpoints
         self.callback = None
 
     def create_subscription(self, _type, topic, callback, _qos):
@@ -19,57 +31,81 @@ class Graph:
         self.callback = callback
         return object()
 
-    def count_subscribers(self, topic: str) -> int:
-        return self.subscribers.get(topic, 0)
+    def get_publishers_info_by_topic(self, topic: str) -> list[Endpoint]:
+        return [e for e in self.endpoints if e.topic == topic and e.writes]
 
-    def count_publishers(self, topic: str) -> int:
-        return self.publishers.get(topic, 0)
-
-
-def _kv(key: str, value: int) -> KeyValue:
-    return KeyValue(key=key, value=str(value))
+    def get_subscriptions_info_by_topic(self, topic: str) -> list[Endpoint]:
+        return [e for e in self.endpoints if e.topic == topic and not e.writes]
 
 
 def _diag(name: str, pairs: dict[str, int]) -> DiagnosticArray:
-    return DiagnosticArray(status=[DiagnosticStatus(name=name, values=[_kv('shed', 0)]
-                                                    + [_kv(k, v) for k, v in pairs.items()])])
+    values = [KeyValue(key='shed', value='0')] + [KeyValue(key=k, value=str(v)) for k, v in pairs.items()]
+    return DiagnosticArray(status=[DiagnosticStatus(name=name, values=values)])
 
 
-GRAPH_SUBSCRIBERS = {'/gait/tracks': 2, '/gait/cycle': 2, '/gait/status': 1, '/camera/mask': 3}
-GRAPH_PUBLISHERS = {'/camera/mask': 1, '/gait/tracks': 1, '/gait/cycle': 1}
+def _chain() -> list[Endpoint]:
+    """A player, the three nodes and a recorder (of tracks, cycle and status), as the live harness has them."""
+    e = [Endpoint('player', t, True, QOS_INPUT_RELIABLE) for t in ('/camera/image_raw', '/camera/mask')]
+    e += [Endpoint('gait_tracker', '/camera/image_raw', False, QOS_INPUT_KEEP_ALL),
+          Endpoint('gait_tracker', '/camera/mask', False, QOS_INPUT_KEEP_ALL),
+          Endpoint('gait_tracker', '/gait/tracks', True, QOS_STREAM),
+          Endpoint('gait_keyframes', '/gait/tracks', False, QOS_STREAM),
+          Endpoint('gait_keyframes', '/camera/mask', False, QOS_INPUT_KEEP_ALL),
+          Endpoint('gait_keyframes', '/gait/cycle', True, QOS_STREAM),
+          Endpoint('gait_fitter', '/gait/cycle', False, QOS_STREAM),
+          Endpoint('gait_fitter', '/camera/mask', False, QOS_INPUT_KEEP_ALL),
+          Endpoint('gait_fitter', '/gait/status', True, QOS_STREAM),
+          Endpoint('gait_fitter', '/gait/body_markers', True, QOS_STREAM)]
+    e += [Endpoint('recorder', t, False, QOS_STREAM) for t in ('/gait/tracks', '/gait/cycle', '/gait/status')]
+    return e
+
+
 MATCHED = {
-    'gait_tracker': {'matched_subscribers:/gait/tracks': 2, 'matched_publishers:/camera/mask': 1},
-    'gait_keyframes': {'matched_publishers:/gait/tracks': 1, 'matched_subscribers:/gait/cycle': 2,
-                       'matched_publishers:/camera/mask': 1},
-    'gait_fitter': {'matched_publishers:/gait/cycle': 1, 'matched_subscribers:/gait/status': 1,
-                    'matched_publishers:/camera/mask': 1, 'matched_subscribers:/gait/body_markers': 0},
+    'gait_tracker': {'matched_publishers:/camera/image_raw': 1, 'matched_publishers:/camera/mask': 1,
+                     'matched_subscribers:/gait/tracks': 2},
+    'gait_keyframes': {'matched_publishers:/gait/tracks': 1, 'matched_publishers:/camera/mask': 1,
+                       'matched_subscribers:/gait/cycle': 2},
+    'gait_fitter': {'matched_publishers:/gait/cycle': 1, 'matched_publishers:/camera/mask': 1,
+                    'matched_subscribers:/gait/status': 1, 'matched_subscribers:/gait/body_markers': 0},
 }
 
 
 def test_ready_only_when_every_node_reported_every_link_matched():
-    graph = Graph(GRAPH_SUBSCRIBERS, GRAPH_PUBLISHERS)
+    graph = Graph(_chain())
     watch = ChainWatch(graph)
     assert watch.unmatched(chain_topics()) == [f'{n}: no /diagnostics received yet' for n in CHAIN_NODES]
     graph.callback(_diag('gait_tracker', MATCHED['gait_tracker']))
     graph.callback(_diag('gait_fitter', MATCHED['gait_fitter']))
     assert watch.unmatched(chain_topics()) == ['gait_keyframes: no /diagnostics received yet']
-    # The keyframes node lists both readers of gait/cycle in the graph but has matched one.
+    # The graph lists both readers of gait/cycle (fitter, recorder); the keyframes node has matched one.
     graph.callback(_diag('gait_keyframes', {**MATCHED['gait_keyframes'], 'matched_subscribers:/gait/cycle': 1}))
     assert watch.unmatched(chain_topics()) == ['gait_keyframes: /gait/cycle matched to 1 of the 2 readers in the graph']
-    # Only the topics asked about count.
-    assert watch.unmatched(['/gait/tracks', '/camera/mask']) == []
-    # The latest report replaces the earlier one.
-    graph.callback(_diag('gait_keyframes', MATCHED['gait_keyframes']))
+    assert watch.unmatched(['/gait/tracks', '/camera/mask']) == [], 'only the topics asked about count'
+    graph.callback(_diag('gait_keyframes', MATCHED['gait_keyframes']))  # the latest report replaces the last
     assert watch.unmatched(chain_topics()) == []
 
 
-def test_a_writer_not_yet_matched_by_a_subscription_is_reported():
-    graph = Graph(GRAPH_SUBSCRIBERS, GRAPH_PUBLISHERS)
+def test_a_reader_not_yet_matched_to_a_writer_is_reported_and_other_nodes_are_ignored():
+    graph = Graph(_chain())
     watch = ChainWatch(graph)
     for name, pairs in MATCHED.items():
         graph.callback(_diag(name, pairs))
     graph.callback(_diag('gait_fitter', {**MATCHED['gait_fitter'], 'matched_publishers:/camera/mask': 0}))
-    assert watch.unmatched(chain_topics()) == ['gait_fitter: /camera/mask matched to 0 of the 1 writers in the graph']
-    # A report from a node not in the chain is ignored.
+    expected = ['gait_fitter: /camera/mask matched to 0 of the 1 writers in the graph']
+    assert watch.unmatched(chain_topics()) == expected
     graph.callback(_diag('someone_else', {'matched_subscribers:/gait/status': 0}))
-    assert watch.unmatched(chain_topics()) == ['gait_fitter: /camera/mask matched to 0 of the 1 writers in the graph']
+    assert watch.unmatched(chain_topics()) == expected
+
+
+def test_endpoints_whose_qos_cannot_match_are_not_waited_for():
+    # A best-effort camera publisher left in the graph can never match the nodes' reliable readers; a
+    # best-effort reader of gait/status matches the fitter's reliable writer and is waited for.
+    extra = [Endpoint('camera', '/camera/mask', True, qos_profile_sensor_data),
+             Endpoint('viewer', '/gait/status', False, qos_profile_sensor_data)]
+    graph = Graph(_chain() + extra)
+    watch = ChainWatch(graph)
+    for name, pairs in MATCHED.items():
+        graph.callback(_diag(name, pairs))
+    assert watch.unmatched(chain_topics()) == ['gait_fitter: /gait/status matched to 1 of the 2 readers in the graph']
+    graph.callback(_diag('gait_fitter', {**MATCHED['gait_fitter'], 'matched_subscribers:/gait/status': 2}))
+    assert watch.unmatched(chain_topics()) == []

@@ -209,6 +209,7 @@ def run(bag, *, kind: str = 'chain', rate: float = 1.0, bag_fps: float = 30.0, n
     from rclpy.serialization import deserialize_message
     from sensor_msgs.msg import JointState
 
+    from gait_bringup.live import close_context
     from gait_bringup.pipeline import default_params_file
     from gait_bringup.play import Player
     from gait_bringup.readiness import ChainWatch, chain_topics
@@ -239,9 +240,11 @@ def run(bag, *, kind: str = 'chain', rate: float = 1.0, bag_fps: float = 30.0, n
     last_change = [time.monotonic()]
     bench_cpu0 = time.process_time()
     state: _PlayState = {'done': False, 'first': None, 'last': None}
+    nodes: list = []
     try:
         node = rclpy.create_node('gait_bench_receiver', context=context)
         play_node = rclpy.create_node('gait_bench_player', context=context)
+        nodes += [node, play_node]
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(node)
         player = Player(play_node, qos='reliable')
@@ -359,7 +362,7 @@ def run(bag, *, kind: str = 'chain', rate: float = 1.0, bag_fps: float = 30.0, n
         result.error = f'{type(err).__name__}: {err}'
     finally:
         result.returncodes = procs.stop()
-        rclpy.try_shutdown(context=context)
+        close_context(context, nodes)
     for n in procs.procs:
         try:
             lines = (log_dir / f'{n}.log').read_text(errors='replace').splitlines()

@@ -417,7 +417,7 @@ def run_soak(*, minutes: float = 10.0, fps: float = 30.0, burst: bool = False, b
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
 
-    from gait_bringup.live import CHAIN, NodeProcesses, find_executable
+    from gait_bringup.live import CHAIN, NodeProcesses, close_context, find_executable
     from gait_bringup.pipeline import default_params_file
     from gait_bringup.readiness import ChainWatch, chain_topics
 
@@ -453,9 +453,11 @@ def run_soak(*, minutes: float = 10.0, fps: float = 30.0, burst: bool = False, b
                       sample_s, lambda: phase_name['now'])
     codes: dict[str, int] = {}
     died: dict[str, int] = {}
+    nodes: list = []
     try:
         mon_node = rclpy.create_node('gait_soak_monitor', context=context)
         play_node = rclpy.create_node('gait_soak_player', context=context)
+        nodes += [mon_node, play_node]
         monitor = StatusMonitor(mon_node)
         player = LoopPlayer(play_node, walk)
         executor = SingleThreadedExecutor(context=context)
@@ -530,7 +532,7 @@ def run_soak(*, minutes: float = 10.0, fps: float = 30.0, burst: bool = False, b
             recorder.kill()
             recorder.wait()
         record_log.close()
-        rclpy.try_shutdown(context=context)
+        close_context(context, nodes)
     rec = read_recording(record_dir)
     for ph in phases:
         for s in ph.stamps:
