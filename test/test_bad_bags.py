@@ -470,6 +470,17 @@ def test_play_gives_a_clear_result(bags, case):
 
 
 @pytest.mark.live
+def test_play_wait_chain_without_the_nodes_says_what_is_missing_and_plays(bags):
+    res = run_cmd('play', bags['default'], '-r', '0', '--wait-chain', '--wait-timeout', '1')
+    text = assert_clean(res)
+    assert res.returncode == 0, text
+    assert 'the chain is not matched after 1.0 s' in res.stderr and 'playing anyway' in res.stderr, text
+    for node in ('gait_tracker', 'gait_keyframes', 'gait_fitter'):
+        assert f'{node}: no /diagnostics received yet' in res.stderr, text
+    assert '/camera/image_raw: 80 messages' in res.stdout, text
+
+
+@pytest.mark.live
 def test_play_reports_the_non_cdr_messages_it_skipped(bags):
     """Messages that are not CDR (here JSON) are counted in play's report, like process's."""
     res = run_cmd('play', bags['foreign_type'], '-r', '0')

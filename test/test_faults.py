@@ -284,6 +284,37 @@ def test_best_effort_input_with_reliable_internal_streams(default_bag, fast_para
         assert 'incompatible QoS' not in text and 'Traceback' not in text, (name, text[-2000:])
 
 
+def test_play_wait_chain_starts_when_the_chain_is_matched(default_bag, fast_params, tmp_path):
+    """`play --wait-chain` started with the nodes: it waits for them (no warning), and every image gets its status."""
+    import subprocess
+
+    from gait_bringup.live import find_executable
+
+    bag = read_bag(default_bag)
+    n = len(bag[names.TOPIC_IMAGE])
+    chain = Chain(tmp_path, fast_params, 'reliable', 'reliable')
+    try:
+        env = dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN_ID), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+        res = subprocess.run([find_executable('gait_bringup', 'play'), str(default_bag), '--wait-chain',
+                              '--wait-timeout', '60'], capture_output=True, text=True, timeout=180, env=env,
+                             stdin=subprocess.DEVNULL)
+        last, changed = -1, time.monotonic()
+        while time.monotonic() - changed < 5.0:
+            with chain.lock:
+                k = len(chain.statuses)
+            if k != last:
+                last, changed = k, time.monotonic()
+            if k >= n:
+                break
+            time.sleep(0.1)
+    finally:
+        codes = chain.close()
+    assert res.returncode == 0, res.stdout + res.stderr
+    assert 'warning' not in res.stderr and 'Traceback' not in res.stderr, res.stderr
+    assert all(c in (0, -2) for c in codes.values()), (codes, chain.logs())
+    assert sorted(chain.statuses) == sorted(stamp_ns(m) for m in bag[names.TOPIC_IMAGE])
+
+
 def test_mismatched_qos_is_reported_not_silent(default_bag, fast_params, tmp_path):
     """A best-effort publisher cannot feed a reliable subscription: each node says so in its log."""
     chain = Chain(tmp_path, fast_params, 'reliable', 'sensor_data')

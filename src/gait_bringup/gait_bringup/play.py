@@ -129,7 +129,10 @@ def main(argv=None) -> int:
     ap.add_argument('--loop', action='store_true', help='play again and again until interrupted')
     ap.add_argument('--wait-subscribers', type=int, default=0, metavar='N',
                     help='wait until N subscribers match the first topic before playing')
-    ap.add_argument('--wait-timeout', type=float, default=10.0)
+    ap.add_argument('--wait-chain', action='store_true',
+                    help='wait until the gait nodes are up and every link from this player through the chain is '
+                         'matched (the nodes\' /diagnostics against the graph) before playing')
+    ap.add_argument('--wait-timeout', type=float, default=10.0, help='seconds for either wait (then play anyway)')
     args, ros_args = ap.parse_known_args(argv)
     if args.rate < 0:
         print(f'play: error: --rate must be >= 0, got {args.rate}', file=sys.stderr)
@@ -145,6 +148,13 @@ def main(argv=None) -> int:
             if not wait_for_subscribers(node, first, args.wait_subscribers, args.wait_timeout):
                 print(f'play: warning: fewer than {args.wait_subscribers} subscribers after '
                       f'{args.wait_timeout} s; playing anyway', file=sys.stderr)
+        if args.wait_chain:
+            from gait_bringup.readiness import wait_for_chain
+
+            left = wait_for_chain(node, args.wait_timeout)
+            if left:
+                print(f'play: warning: the chain is not matched after {args.wait_timeout} s ({"; ".join(left)}); '
+                      'playing anyway', file=sys.stderr)
         total = 0
         while True:
             before = sum(player.published.values())

@@ -95,3 +95,35 @@ def chain_topics() -> tuple[str, ...]:
                                    names.TOPIC_CYCLE, names.TOPIC_KEY_FRAMES, names.TOPIC_FOOTPRINTS,
                                    names.TOPIC_JOINT_STATES, names.TOPIC_MODEL_MASK, names.TOPIC_STATUS,
                                    names.TOPIC_MARKERS, names.TOPIC_ROBOT_DESCRIPTION))
+
+
+def wait_for_chain(node, timeout_s: float, *, spin=None, topics=None) -> list[str]:
+    """Spin ``node`` until the chain is matched end to end, as :class:`ChainWatch` sees it, and ``node``'s own
+    publishers on the chain's topics have matched every compatible reader the graph lists.
+
+    Returns what is still unmatched when ``timeout_s`` runs out (empty: ready). ``spin()`` runs the node's
+    callbacks once (default: ``rclpy.spin_once(node, timeout_sec=0.05)``).
+    """
+    import time
+
+    if spin is None:
+        import rclpy
+
+        def spin() -> None:
+            rclpy.spin_once(node, timeout_sec=0.05)
+
+    wanted = tuple(topics or chain_topics())
+    watch = ChainWatch(node)
+    deadline = time.monotonic() + timeout_s
+    while True:
+        spin()
+        left = watch.unmatched(wanted)
+        name = node.get_name()
+        for pub in node.publishers:
+            if pub.topic_name in wanted:
+                listed = watch.compatible_peers(name, pub.topic_name, writes=True)
+                if pub.get_subscription_count() < listed:
+                    left.append(f'{name}: {pub.topic_name} matched to {pub.get_subscription_count()} of the '
+                                f'{listed} readers in the graph')
+        if not left or time.monotonic() > deadline:
+            return left

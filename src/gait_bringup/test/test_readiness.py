@@ -109,3 +109,38 @@ def test_endpoints_whose_qos_cannot_match_are_not_waited_for():
     assert watch.unmatched(chain_topics()) == ['gait_fitter: /gait/status matched to 1 of the 2 readers in the graph']
     graph.callback(_diag('gait_fitter', {**MATCHED['gait_fitter'], 'matched_subscribers:/gait/status': 2}))
     assert watch.unmatched(chain_topics()) == []
+
+
+class Pub:
+    def __init__(self, topic: str, matched: int) -> None:
+        self.topic_name, self.matched = topic, matched
+
+    def get_subscription_count(self) -> int:
+        return self.matched
+
+
+class PlayerNode(Graph):
+    """The player's own node: its name, its publishers, and the graph."""
+
+    def __init__(self, endpoints: list[Endpoint], publishers: list[Pub]) -> None:
+        super().__init__(endpoints)
+        self.publishers = publishers
+
+    def get_name(self) -> str:
+        return 'player'
+
+
+def test_wait_for_chain_needs_the_players_own_writers_matched_too():
+    from gait_bringup.readiness import wait_for_chain
+
+    pubs = [Pub('/camera/image_raw', 1), Pub('/camera/mask', 2)]  # the graph lists 3 readers of the mask
+    node = PlayerNode(_chain(), pubs)
+
+    def spin() -> None:  # every node's diagnostics arrive on each spin
+        for name, pairs in MATCHED.items():
+            node.callback(_diag(name, pairs))
+
+    assert wait_for_chain(node, 0.2, spin=spin) == ['player: /camera/mask matched to 2 of the 3 readers in the graph']
+    pubs[1].matched = 3
+    assert wait_for_chain(node, 5.0, spin=spin) == []
+    assert wait_for_chain(node, 0.2, spin=lambda: None) == [f'{n}: no /diagnostics received yet' for n in CHAIN_NODES]
