@@ -3,9 +3,8 @@
 A harness that plays into the graph (``demo``, the live runs, the soak, the benches) must not start before
 every link is matched: the streams are volatile, so what a node publishes before DDS has matched a reader is
 never delivered to it. The ROS graph shows an endpoint as soon as its node is discovered, and the matching
-can trail it by seconds on a loaded machine (measured: the keyframes node had matched 1 of 2 readers of
-gait/cycle when it published its first cycle, 1.6 s after the graph showed both, and the fitter never saw
-the first 27 frames). The graph cannot show the other processes' side of a match, so every stage node
+can trail it by seconds on a loaded machine (measured: the keyframes node had matched 1 of the 2 readers of
+gait/cycle when it published its first cycle; the fitter's first cycle came 1.6 s later, for frame 27). The graph cannot show the other processes' side of a match, so every stage node
 reports its matched counts on /diagnostics (:func:`gait_common.node_util.matched_counts`) and
 :class:`ChainWatch` compares them with the graph.
 """
@@ -86,6 +85,7 @@ class ChainWatch:
             if qos_check_compatible(writer, reader)[0] != QoSCompatibility.ERROR:
                 n += 1
         return n
+
 
 def chain_topics() -> tuple[str, ...]:
     """The resolved names of the chain's streams (inputs, links between the nodes, outputs)."""
