@@ -25,9 +25,11 @@ CHAIN_NODES = ('gait_tracker', 'gait_keyframes', 'gait_fitter')
 class ChainWatch:
     """Follows the stage nodes' /diagnostics on ``node`` (which the caller spins) and says what is unmatched.
 
-    :meth:`unmatched` is empty when each node has reported, and each of its endpoints on the topics asked
-    about has matched at least as many endpoints as the graph now lists on the other side with a compatible
-    QoS (a best-effort writer never matches a reliable reader, and must not be waited for). The reports are at
+    :meth:`unmatched` is empty when each node has reported, the graph lists each endpoint a node reports on the
+    topics asked about, and each has matched at least as many endpoints as the graph now lists on the other
+    side with a compatible QoS (a best-effort writer never matches a reliable reader, and must not be waited
+    for). A process that has just joined may not see every endpoint of the nodes yet; without the second
+    condition it could count the peers of an endpoint it does not see, zero, as all matched. The reports are at
     most a diagnostics period (1 s) old, and the graph only grows while a harness starts up, so a report that
     covers the graph now covered it then.
     """
@@ -64,19 +66,24 @@ class ChainWatch:
                     if not key.startswith(prefix) or topic not in wanted:
                         continue
                     listed = self.compatible_peers(name, topic, writes=writes)
-                    if int(value) < listed:
+                    if listed is None:
+                        # this process's graph does not show the endpoint yet: nor, maybe, its peers
+                        problems.append(f'{name}: its {"publisher" if writes else "subscription"} on {topic} '
+                                        'is not in the graph yet')
+                    elif int(value) < listed:
                         problems.append(f'{name}: {topic} matched to {value} of the {listed} {other} in the graph')
         return problems
 
-    def compatible_peers(self, name: str, topic: str, *, writes: bool) -> int:
+    def compatible_peers(self, name: str, topic: str, *, writes: bool) -> int | None:
         """How many endpoints of other nodes on ``topic`` the graph lists that can match ``name``'s endpoint
-        there (its publisher if ``writes``, else its subscription)."""
+        there (its publisher if ``writes``, else its subscription); None when the graph does not list that
+        endpoint itself yet."""
         pubs = self.node.get_publishers_info_by_topic(topic)
         subs = self.node.get_subscriptions_info_by_topic(topic)
         own, peers = (pubs, subs) if writes else (subs, pubs)
         mine = [e.qos_profile for e in own if e.node_name == name]
         if not mine:
-            return 0
+            return None
         n = 0
         for e in peers:
             if e.node_name == name:
@@ -122,7 +129,9 @@ def wait_for_chain(node, timeout_s: float, *, spin=None, topics=None) -> list[st
         for pub in node.publishers:
             if pub.topic_name in wanted:
                 listed = watch.compatible_peers(name, pub.topic_name, writes=True)
-                if pub.get_subscription_count() < listed:
+                if listed is None:
+                    left.append(f'{name}: its publisher on {pub.topic_name} is not in the graph yet')
+                elif pub.get_subscription_count() < listed:
                     left.append(f'{name}: {pub.topic_name} matched to {pub.get_subscription_count()} of the '
                                 f'{listed} readers in the graph')
         if not left or time.monotonic() > deadline:

@@ -144,3 +144,16 @@ def test_wait_for_chain_needs_the_players_own_writers_matched_too():
     pubs[1].matched = 3
     assert wait_for_chain(node, 5.0, spin=spin) == []
     assert wait_for_chain(node, 0.2, spin=lambda: None) == [f'{n}: no /diagnostics received yet' for n in CHAIN_NODES]
+
+
+def test_an_endpoint_a_node_reports_but_the_graph_does_not_show_yet_is_waited_for():
+    # Just after joining, this process may have the fitter's report but not yet its subscription on
+    # gait/cycle in its graph: the keyframes node's cycle writer then seems to have 1 reader to match, and
+    # the fitter's subscription 0 writers, both "matched" although the fitter may not hear gait/cycle yet.
+    endpoints = [e for e in _chain() if not (e.node_name == 'gait_fitter' and e.topic == '/gait/cycle')]
+    graph = Graph(endpoints)
+    watch = ChainWatch(graph)
+    for name, pairs in MATCHED.items():
+        graph.callback(_diag(name, {**pairs, 'matched_subscribers:/gait/cycle': 1} if name == 'gait_keyframes'
+                                else {**pairs, 'matched_publishers:/gait/cycle': 0} if name == 'gait_fitter' else pairs))
+    assert watch.unmatched(chain_topics()) == ['gait_fitter: its subscription on /gait/cycle is not in the graph yet']
