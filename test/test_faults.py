@@ -294,6 +294,11 @@ def test_play_wait_chain_starts_when_the_chain_is_matched(default_bag, fast_para
     n = len(bag[names.TOPIC_IMAGE])
     chain = Chain(tmp_path, fast_params, 'reliable', 'reliable')
     try:
+        # This test's own status reader is its own business: matched by the fitter before play starts (play
+        # cannot wait for readers its graph does not show yet).
+        status = '/' + names.TOPIC_STATUS
+        assert _wait(lambda: chain.sub.get_publisher_count() >= 1 and not chain.watch.unmatched([status]), 60), \
+            chain.watch.unmatched([status])
         env = dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN_ID), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
         res = subprocess.run([find_executable('gait_bringup', 'play'), str(default_bag), '--wait-chain',
                               '--wait-timeout', '60'], capture_output=True, text=True, timeout=180, env=env,
@@ -312,7 +317,9 @@ def test_play_wait_chain_starts_when_the_chain_is_matched(default_bag, fast_para
     assert res.returncode == 0, res.stdout + res.stderr
     assert 'warning' not in res.stderr and 'Traceback' not in res.stderr, res.stderr
     assert all(c in (0, -2) for c in codes.values()), (codes, chain.logs())
-    assert sorted(chain.statuses) == sorted(stamp_ns(m) for m in bag[names.TOPIC_IMAGE])
+    want = [stamp_ns(m) for m in bag[names.TOPIC_IMAGE]]
+    missing = [i for i, t in enumerate(want) if t not in set(chain.statuses)]
+    assert not missing and len(chain.statuses) == n, (f'frames without a status: {_spans(missing)}', res.stderr)
 
 
 def test_mismatched_qos_is_reported_not_silent(default_bag, fast_params, tmp_path):
