@@ -177,6 +177,11 @@ def main(argv=None) -> int:
         code = 2
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception:
+        if rclpy.ok():
+            raise
+        # SIGINT shut the context down while a message was being published (RCLError: the publisher's context
+        # is invalid): an interrupt like the others, not a failure
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
