@@ -238,6 +238,18 @@ class Chain:
             time.sleep(0.1)
         pytest.fail(f'the chain did not come up in {timeout} s (unmatched: {unmatched}): {self.logs()}')
 
+    def wait_statuses(self, n: int, idle_s: float = 5.0) -> None:
+        """Until ``n`` statuses have come, or none for ``idle_s``."""
+        last, changed = -1, time.monotonic()
+        while time.monotonic() - changed < idle_s:
+            with self.lock:
+                k = len(self.statuses)
+            if k != last:
+                last, changed = k, time.monotonic()
+            if k >= n:
+                return
+            time.sleep(0.1)
+
     def logs(self) -> dict[str, str]:
         return {p.name.removesuffix('.log'): p.read_text(errors='replace') for p in self.log_dir.glob('*.log')}
 
@@ -260,15 +272,7 @@ def test_best_effort_input_with_reliable_internal_streams(default_bag, fast_para
     try:
         chain.wait_up(default_bag)  # every link matched: best effort has no history for late joiners
         chain.player.play(default_bag, rate=1.0)
-        last, changed = -1, time.monotonic()
-        while time.monotonic() - changed < 5.0:
-            with chain.lock:
-                k = len(chain.statuses)
-            if k != last:
-                last, changed = k, time.monotonic()
-            if k >= n:
-                break
-            time.sleep(0.1)
+        chain.wait_statuses(n)
     finally:
         codes = chain.close()
     logs = chain.logs()
@@ -303,15 +307,7 @@ def test_play_wait_chain_starts_when_the_chain_is_matched(default_bag, fast_para
         res = subprocess.run([find_executable('gait_bringup', 'play'), str(default_bag), '--wait-chain',
                               '--wait-timeout', '60'], capture_output=True, text=True, timeout=180, env=env,
                              stdin=subprocess.DEVNULL)
-        last, changed = -1, time.monotonic()
-        while time.monotonic() - changed < 5.0:
-            with chain.lock:
-                k = len(chain.statuses)
-            if k != last:
-                last, changed = k, time.monotonic()
-            if k >= n:
-                break
-            time.sleep(0.1)
+        chain.wait_statuses(n)
     finally:
         codes = chain.close()
     assert res.returncode == 0, res.stdout + res.stderr
