@@ -363,6 +363,125 @@ class SerialWorker:
         return d
 
 
+class PacedPublisher:
+    """Publishes the outputs of a node's frames on a thread of its own, in the order they were queued, at most
+    one frame every ``min_interval_s``.
+
+    A stage that releases many held frames at once (the fitter at its first key frame) would otherwise send
+    them as one burst of large messages, which the transport can drop (reliable delivery repairs that only
+    later, and never if the writer dies first); pacing them on the worker thread made the frames that arrived
+    meanwhile wait for the whole batch. Here the worker queues a frame's messages and goes on; a frame is
+    published ``min_interval_s`` after the one before at the earliest, and at once when the stream is no
+    faster than that.
+
+    ``put`` blocks while ``max_frames`` frames wait, so a transport that cannot keep up slows the worker down
+    (whose own queue then sheds) instead of filling memory. ``stop`` publishes what is queued, then ends the
+    thread. A failed publish is counted and logged, or, once ``alive()`` is False (the context is shutting
+    down), counted in ``unpublished_at_shutdown``.
+    """
+
+    def __init__(self, *, min_interval_s: float = 0.002, max_frames: int = 128, name: str = 'gait_publisher',
+                 logger=None, alive=None, clock=time.monotonic, sleep=time.sleep) -> None:
+        if max_frames < 1:
+            msg = f'max_frames must be >= 1, got {max_frames}'
+            raise ValueError(msg)
+        self.min_interval_s = float(min_interval_s)
+        self.max_frames = int(max_frames)
+        self.logger, self.alive, self._clock, self._sleep = logger, alive, clock, sleep
+        self._queue: deque = deque()
+        self._frames = 0
+        self._cv = threading.Condition()
+        self._stop = False
+        self._last_frame = -math.inf
+        self._busy = False  # a popped item is being published
+        self.published_frames = 0
+        self.max_queued = 0
+        self.errors = 0
+        self.last_error = ''
+        self.unpublished_at_shutdown = 0
+        self._thread = threading.Thread(target=self._run, name=name, daemon=True)
+        self._thread.start()
+
+    @property
+    def queued_frames(self) -> int:
+        return self._frames
+
+    def put(self, messages: Sequence[tuple[Any, Any]], *, frame: bool = True) -> None:
+        """Queue ``(publisher, message)`` pairs, published together and in this order; ``frame=True`` makes
+        them one paced frame, ``frame=False`` goes out right after what is queued before it (markers, URDF)."""
+        if not messages:
+            return
+        with self._cv:
+            while frame and self._frames >= self.max_frames and not self._stop:
+                self._cv.wait()
+            self._queue.append((list(messages), frame))
+            self._frames += frame
+            self.max_queued = max(self.max_queued, self._frames)
+            self._cv.notify_all()
+
+    def flush(self, timeout: float | None = None) -> bool:
+        """Wait until everything queued so far is published; False at the timeout."""
+        deadline = None if timeout is None else time.monotonic() + timeout
+        with self._cv:
+            while self._queue or self._busy:
+                left = None if deadline is None else deadline - time.monotonic()
+                if left is not None and left <= 0:
+                    return False
+                self._cv.wait(left)
+        return True
+
+    def stop(self, timeout: float = 5.0) -> None:
+        """Publish what is queued (up to ``timeout``), then end the thread."""
+        with self._cv:
+            self._stop = True
+            self._cv.notify_all()
+        self._thread.join(timeout)
+
+    def _run(self) -> None:
+        while True:
+            with self._cv:
+                while not self._queue and not self._stop:
+                    self._cv.wait()
+                if not self._queue:
+                    return
+                messages, frame = self._queue.popleft()
+                self._busy = True
+            try:
+                if frame:
+                    wait = self._last_frame + self.min_interval_s - self._clock()
+                    if wait > 0:
+                        self._sleep(wait)
+                self._publish(messages)
+                if frame:
+                    self._last_frame = self._clock()
+                    self.published_frames += 1
+            finally:
+                with self._cv:
+                    self._frames -= frame
+                    self._busy = False
+                    self._cv.notify_all()
+
+    def _publish(self, messages) -> None:
+        for publisher, msg in messages:
+            try:
+                publisher.publish(msg)
+            except Exception as err:  # noqa: BLE001 - a failed publish must not end the thread; counted, logged
+                if self.alive is not None and not self.alive():
+                    self.unpublished_at_shutdown += 1
+                    continue
+                self.errors += 1
+                self.last_error = f'{type(err).__name__}: {err}'
+                if self.logger is not None:
+                    self.logger.error(f'publishing failed: {self.last_error}')
+
+    def diagnostics(self) -> dict:
+        """The publisher's counters for /diagnostics."""
+        d: dict[str, int | str] = {'publish_queued': self._frames, 'publish_max_queued': self.max_queued}
+        if self.errors:
+            d['publish_errors'] = f'{self.errors} (last: {self.last_error})'
+        return d
+
+
 #: Topics of every node, not of the stage: left out of :func:`matched_counts`.
 SYSTEM_TOPICS = frozenset({'/rosout', '/parameter_events', '/diagnostics'})
 #: /diagnostics keys of :func:`matched_counts`, followed by the topic's resolved name.

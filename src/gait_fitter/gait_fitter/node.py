@@ -2,15 +2,13 @@
 
 from __future__ import annotations
 
-import time
-
 from sensor_msgs.msg import CameraInfo, Image, JointState
 from std_msgs.msg import String
 from visualization_msgs.msg import MarkerArray
 
 from gait_common import names
 from gait_common.msgconv import stamp_to_ns
-from gait_common.node_util import QOS_LATCHED, QOS_STREAM, ConfigParameters, StageNode, run_node
+from gait_common.node_util import QOS_LATCHED, QOS_STREAM, ConfigParameters, PacedPublisher, StageNode, run_node
 from gait_common.params import FITTER_PARAMS
 from gait_fitter.config import FitterConfig
 from gait_fitter.processor import FitterOutputs, FitterProcessor
@@ -44,6 +42,8 @@ class FitterNode(StageNode[FitterProcessor]):
         # The URDF of the fitted body, latched for late joiners (robot_state_publisher, RViz, Foxglove).
         self.pub_urdf = self.create_publisher(String, names.TOPIC_ROBOT_DESCRIPTION, QOS_LATCHED)
         self.pub_urdf.publish(String(data=self.processor.robot_description()))
+        self.output = PacedPublisher(min_interval_s=0.002, name='gait_fitter_publisher', logger=self.get_logger(),
+                                     alive=self.context.ok)
         self.subscribe(GaitCycle, names.TOPIC_CYCLE, 'cycle', self.processor.on_cycle, frames=True, qos=QOS_STREAM)
         # A mask refused at the queue cap: its frame's status then says shed (and why), not no_mask.
         self.subscribe(Image, names.TOPIC_MASK, 'mask', self.processor.on_mask,
@@ -55,34 +55,34 @@ class FitterNode(StageNode[FitterProcessor]):
         return self.processor.reconfigure(config)
 
     def publish_outputs(self, out: FitterOutputs) -> None:
-        # Frame by frame (JointState, model mask, status), paced when a held batch is released at once:
-        # a burst of many large model masks made the transport drop the JointStates sent with it.
+        # Frame by frame (JointState, model mask, status), on the publisher's thread: a held batch released at
+        # once goes out paced (a burst of many large model masks made the transport drop the JointStates sent
+        # with it) while the worker fits the frames that came meanwhile.
         masks = {(m.header.stamp.sec, m.header.stamp.nanosec): m for m in out.model_masks}
         joints = {(m.header.stamp.sec, m.header.stamp.nanosec): m for m in out.joint_states}
-        burst = len(out.statuses) > 1
         for st in out.statuses:
             key = (st.header.stamp.sec, st.header.stamp.nanosec)
-            if key in joints:
-                self.pub_js.publish(joints.pop(key))
-            if key in masks:
-                self.pub_mask.publish(masks.pop(key))
-            self.pub_status.publish(st)
-            if burst:
-                time.sleep(0.002)
-        for m in joints.values():
-            self.pub_js.publish(m)
-        for m in masks.values():
-            self.pub_mask.publish(m)
-        for m in out.markers:
-            self.pub_markers.publish(m)
+            frame = [(self.pub_js, joints.pop(key))] if key in joints else []
+            frame += [(self.pub_mask, masks.pop(key))] if key in masks else []
+            self.output.put([*frame, (self.pub_status, st)])
+        rest = [(self.pub_js, m) for m in joints.values()] + [(self.pub_mask, m) for m in masks.values()]
+        rest += [(self.pub_markers, m) for m in out.markers]
         if out.robot_description is not None:
-            self.pub_urdf.publish(String(data=out.robot_description))
+            rest.append((self.pub_urdf, String(data=out.robot_description)))
+        self.output.put(rest, frame=False)
+
+    def destroy_node(self) -> None:
+        worker = getattr(self, 'worker', None)
+        if worker is not None:
+            worker.stop()  # its last outputs are queued before the publisher drains
+        self.output.stop()
+        super().destroy_node()
 
     def stage_diagnostics(self) -> dict:
         c = self.processor.counters
         return {'frames': c.frames, 'fitted': c.fitted,
                 'mean_rqi': f'{c.rqi_sum / c.fitted:.3f}' if c.fitted else 'n/a',
-                **{f'reason.{k}': v for k, v in c.by_reason.items()}}
+                **{f'reason.{k}': v for k, v in c.by_reason.items()}, **self.output.diagnostics()}
 
 
 def main(args=None) -> int:
