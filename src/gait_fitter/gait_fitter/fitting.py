@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from collections.abc import Callable
 
 import numpy as np
 
@@ -84,6 +85,10 @@ class GaitFitter:
         self.config = config or FitterConfig()
         self.model = MotionModel.load(self.config.motion_model or None)
         self._explicit_camera = camera
+        #: When set, :meth:`step` hands the frames it releases to ``sink`` as each is fitted (with whatever it
+        #: released before them, in frame order) and returns only the rest: a live node publishes the frames
+        #: a key frame releases while it fits the next ones. None: :meth:`step` returns them all.
+        self.sink: Callable[[list[FitResult]], None] | None = None
         self.reset()
 
     # -- public API ------------------------------------------------------------------------------
@@ -158,6 +163,9 @@ class GaitFitter:
                     self.tuner.queue_full_search()  # an overflow: the factors searched over what is held so far
                     self._run(0)
                 out.append(self._fit(f))
+                if self.sink is not None:
+                    self.sink(out)
+                    out = []
         # With search_after_output the key instants and factors come after the frames the step releases, so that
         # they do not delay them: a search that ends in this step applies from the next frame on.
         if after:

@@ -44,6 +44,8 @@ class FitterNode(StageNode[FitterProcessor]):
         self.pub_urdf.publish(String(data=self.processor.robot_description()))
         self.output = PacedPublisher(min_interval_s=0.002, name='gait_fitter_publisher', logger=self.get_logger(),
                                      alive=self.context.ok)
+        # The frames a key frame releases go to the publisher one by one as they are fitted.
+        self.processor.stream_to(self.publish_outputs)
         self.subscribe(GaitCycle, names.TOPIC_CYCLE, 'cycle', self.processor.on_cycle, frames=True, qos=QOS_STREAM)
         # A mask refused at the queue cap: its frame's status then says shed (and why), not no_mask.
         self.subscribe(Image, names.TOPIC_MASK, 'mask', self.processor.on_mask,
@@ -55,9 +57,9 @@ class FitterNode(StageNode[FitterProcessor]):
         return self.processor.reconfigure(config)
 
     def publish_outputs(self, out: FitterOutputs) -> None:
-        # Frame by frame (JointState, model mask, status), on the publisher's thread: a held batch released at
-        # once goes out paced (a burst of many large model masks made the transport drop the JointStates sent
-        # with it) while the worker fits the frames that came meanwhile.
+        # Frame by frame (JointState, model mask, status), on the publisher's thread: frames released together
+        # go out paced (a burst of many large model masks made the transport drop the JointStates sent with it)
+        # while the worker goes on.
         masks = {(m.header.stamp.sec, m.header.stamp.nanosec): m for m in out.model_masks}
         joints = {(m.header.stamp.sec, m.header.stamp.nanosec): m for m in out.joint_states}
         for st in out.statuses:

@@ -8,6 +8,7 @@ from __future__ import annotations
 import math
 import threading
 from collections import OrderedDict
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -83,7 +84,10 @@ class FitterProcessor:
                  publish_markers: bool = False) -> None:
         warm_up()  # the render kernels compiled or loaded before the first frame, not during it
         self.config = config or FitterConfig()
-        self.fitter = GaitFitter(self.config)
+        #: See :meth:`stream_to`.
+        self.emit: Callable[[FitterOutputs], None] | None = None
+        self._ready: list[FitResult] = []  # released in this call, not yet converted
+        self.fitter = self._new_fitter(self.config)
         self.sync = StampSync(sync)
         self.stamps = StampCheck(stamps)
         self.camera_height_m = camera_height_m
@@ -103,6 +107,23 @@ class FitterProcessor:
         #: Stamps of masks the node dropped at its queue cap (bounded; written by the subscription thread).
         self._dropped_masks: OrderedDict[int, None] = OrderedDict()
         self._dropped_lock = threading.Lock()
+
+    def stream_to(self, emit: Callable[[FitterOutputs], None] | None) -> None:
+        """Hand the frames a key frame releases to ``emit`` one by one, as each is fitted, instead of all at
+        once in what the call returns (which then holds only what comes after them). What ``emit`` gets and
+        what the calls return are, in order, the outputs the calls alone would return. None: no streaming."""
+        self.emit = emit
+        self.fitter.sink = self._stream if emit is not None else None
+
+    def _new_fitter(self, config: FitterConfig, camera: CameraModel | None = None) -> GaitFitter:
+        fitter = GaitFitter(config, camera=camera)
+        fitter.sink = self._stream if self.emit is not None else None
+        return fitter
+
+    def _stream(self, results: list[FitResult]) -> None:
+        ready, self._ready = self._ready + list(results), []
+        assert self.emit is not None, 'the sink is set only with emit'
+        self.emit(self._convert(ready))
 
     def on_camera_info(self, msg) -> None:
         key = (tuple(float(v) for v in msg.k), int(msg.width), int(msg.height))
@@ -137,7 +158,7 @@ class FitterProcessor:
             if st.reason == 'no_gait_cycle':
                 st.detail = 'parameters changed before the first key frame'
         self.config = config
-        self.fitter = GaitFitter(config, camera=self._camera)
+        self.fitter = self._new_fitter(config, self._camera)
         if self._urdf_height is not None and \
                 abs(round(float(self.fitter.person_height_m), 2) - self._urdf_height) >= 0.02:
             out.robot_description = self.robot_description()
@@ -156,6 +177,9 @@ class FitterProcessor:
             self.fitter.reset()
             self.counters.resets += 1
             self.last_reset_reason = f'clock jumped back to {stamp} ns at frame {msg.frame_index}; fitter reset'
+            if self.emit is not None:  # (what follows may be streamed: these go first)
+                self.emit(out)
+                out = FitterOutputs()
         out.extend(self._convert(self._release(self.sync.add_primary(stamp, msg))))
         return out
 
@@ -187,7 +211,6 @@ class FitterProcessor:
 
     # -- internals ---------------------------------------------------------------------------------
     def _release(self, released) -> list[FitResult]:
-        results: list[FitResult] = []
         for stamp, cycle, mask_msg in released:
             self._headers[int(cycle.frame_index)] = cycle.header
             status, detail = cycle.status, cycle.detail
@@ -204,7 +227,8 @@ class FitterProcessor:
                     except ImageError as err:
                         status, detail = err.reason, 'mask: ' + err.detail
             inp = FitInput(int(cycle.frame_index), stamp, mask, cycle_info(cycle), status, detail)
-            results += self.fitter.step(inp)
+            self._ready += self.fitter.step(inp)  # (a streaming step takes what is ready before its own)
+        results, self._ready = self._ready, []
         return results
 
     def robot_description(self) -> str:
