@@ -377,7 +377,7 @@ class PacedPublisher:
     ``put`` blocks while ``max_frames`` frames wait, so a transport that cannot keep up slows the worker down
     (whose own queue then sheds) instead of filling memory. ``stop`` publishes what is queued, then ends the
     thread. A failed publish is counted and logged, or, once ``alive()`` is False (the context is shutting
-    down), counted in ``unpublished_at_shutdown``.
+    down), counted in ``unpublished_at_shutdown`` and said once in the log.
     """
 
     def __init__(self, *, min_interval_s: float = 0.002, max_frames: int = 128, name: str = 'gait_publisher',
@@ -468,6 +468,8 @@ class PacedPublisher:
             except Exception as err:  # noqa: BLE001 - a failed publish must not end the thread; counted, logged
                 if self.alive is not None and not self.alive():
                     self.unpublished_at_shutdown += 1
+                    if self.unpublished_at_shutdown == 1 and self.logger is not None:
+                        self.logger.warning('shutting down: the outputs still queued are not published')
                     continue
                 self.errors += 1
                 self.last_error = f'{type(err).__name__}: {err}'

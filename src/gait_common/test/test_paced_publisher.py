@@ -103,6 +103,9 @@ def test_failures_are_counted_and_logged_and_at_shutdown_only_counted():
         def error(self, m):
             logged.append(m)
 
+        def warning(self, m):
+            logged.append('warning: ' + m)
+
     class Broken:
         def publish(self, msg):
             raise RuntimeError('publisher context is invalid')
@@ -117,8 +120,10 @@ def test_failures_are_counted_and_logged_and_at_shutdown_only_counted():
     assert 'publish_errors' in out.diagnostics()
     alive[0] = False
     out.put([(Broken(), 1)])
+    out.put([(Broken(), 2)])
     out.stop()
-    assert out.errors == 1 and out.unpublished_at_shutdown == 1 and len(logged) == 1
+    assert out.errors == 1 and out.unpublished_at_shutdown == 2
+    assert logged[1:] == ['warning: shutting down: the outputs still queued are not published']
 
 
 def test_flush_times_out_while_a_publish_is_stuck():
