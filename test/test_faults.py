@@ -124,7 +124,10 @@ def test_kill_and_restart_a_node_mid_stream(walk_bag, fast_params, tmp_path, nod
 
     statuses = out.get(names.TOPIC_STATUS, [])
     idx = [_index(s, period) for s in statuses]
-    assert len(idx) == len(set(idx)), 'exactly one status per frame'
+    twice = sorted({i for i in idx if idx.count(i) > 1})
+    assert not twice, ('exactly one status per frame; more than one for ' + ', '.join(
+        f'{i}: {[(s.reason, s.detail) for s, j in zip(statuses, idx, strict=True) if j == i]}' for i in twice),
+        {k: v for k, v in logs.items() if k == node[1]})
     assert set(idx) <= set(range(n))
     missing = sorted(set(range(n)) - set(idx))
     # Only frames published while the node was down (or queued in it when it died) have no status.

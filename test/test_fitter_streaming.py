@@ -90,3 +90,30 @@ def test_a_fitter_made_by_a_reconfigure_streams_too(fitter_calls):
     assert fitter.fitter.sink is not None
     fitter.stream_to(None)
     assert fitter.fitter.sink is None
+
+
+def test_frames_released_together_are_streamed_once_each_in_order(monkeypatch):
+    """Several frames released in one call (a mask timeout flushes every frame waiting for its mask): what the
+    first steps return must go out once, before what a later step streams."""
+    from gait_fitter.fitdata import FitResult
+    from gait_msgs.msg import GaitCycle
+
+    fitter = Pipeline(load_params()).fitter
+    batches: list = []
+    fitter.stream_to(batches.append)
+
+    def step(inp):  # the first frame comes back at once; the second releases itself and a held one, streamed
+        r = FitResult(inp.frame_index, inp.stamp_ns, False, 'no_mask')
+        if inp.frame_index == 0:
+            return [r]
+        fitter.fitter.sink([r])
+        return [FitResult(99, 99_000, False, 'no_mask')]
+
+    monkeypatch.setattr(fitter.fitter, 'step', step)
+    for i in range(2):
+        c = GaitCycle()
+        c.frame_index, c.status = i, 'ok'
+        c.header.stamp.nanosec = 1000 * (i + 1)
+        fitter.on_cycle(c)
+    batches.append(fitter.flush_masks())  # both frames wait for their mask; the timeout releases them together
+    assert [s.frame_index for b in batches for s in b.statuses] == [0, 1, 99]

@@ -227,7 +227,10 @@ class FitterProcessor:
                     except ImageError as err:
                         status, detail = err.reason, 'mask: ' + err.detail
             inp = FitInput(int(cycle.frame_index), stamp, mask, cycle_info(cycle), status, detail)
-            self._ready += self.fitter.step(inp)  # (a streaming step takes what is ready before its own)
+            # A streaming step hands what is ready before its own frames to emit and empties the list: take its
+            # returned rest first (``self._ready += step(...)`` would extend the list from before the call).
+            rest = self.fitter.step(inp)
+            self._ready.extend(rest)
         results, self._ready = self._ready, []
         return results
 
