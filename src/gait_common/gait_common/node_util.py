@@ -214,7 +214,29 @@ def queue_limit(max_backlog: int) -> int:
     return max(4 * int(max_backlog), 120)
 
 
-class SerialWorker:
+class _QueueThread:
+    """A daemon thread that works through a deque under a condition until it is stopped and the deque is empty."""
+
+    _cv: threading.Condition
+    _queue: deque
+    _stop: bool
+    _thread: threading.Thread
+
+    def stop(self, timeout: float = 5.0) -> None:
+        """Finish what is queued (for up to ``timeout``), then end the thread."""
+        with self._cv:
+            self._stop = True
+            self._cv.notify_all()
+        self._thread.join(timeout)
+
+    def _wait_for_work(self) -> bool:
+        """With ``self._cv`` held: wait for an item; False once stopped with nothing left."""
+        while not self._queue and not self._stop:
+            self._cv.wait()
+        return bool(self._queue)
+
+
+class SerialWorker(_QueueThread):
     """Runs a node's processing on one thread, in arrival order, so subscription callbacks return at once.
 
     When more than ``max_backlog`` sheddable items (frames) wait, the oldest are handed to ``handle``
@@ -312,18 +334,10 @@ class SerialWorker:
             self._last_warning = now
             self.logger.error(text)
 
-    def stop(self, timeout: float = 5.0) -> None:
-        with self._cv:
-            self._stop = True
-            self._cv.notify()
-        self._thread.join(timeout)
-
     def _run(self) -> None:
         while True:
             with self._cv:
-                while not self._queue and not self._stop:
-                    self._cv.wait()
-                if self._stop and not self._queue:
+                if not self._wait_for_work():
                     return
                 kind, msg, sheddable, full = self._queue.popleft()
                 shed = sheddable and (not full or self._sheddable > self.max_backlog)
@@ -363,7 +377,7 @@ class SerialWorker:
         return d
 
 
-class PacedPublisher:
+class PacedPublisher(_QueueThread):
     """Publishes the outputs of a node's frames on a thread of its own, in the order they were queued, at most
     one frame every ``min_interval_s``.
 
@@ -430,19 +444,10 @@ class PacedPublisher:
                 self._cv.wait(left)
         return True
 
-    def stop(self, timeout: float = 5.0) -> None:
-        """Publish what is queued (up to ``timeout``), then end the thread."""
-        with self._cv:
-            self._stop = True
-            self._cv.notify_all()
-        self._thread.join(timeout)
-
     def _run(self) -> None:
         while True:
             with self._cv:
-                while not self._queue and not self._stop:
-                    self._cv.wait()
-                if not self._queue:
+                if not self._wait_for_work():
                     return
                 messages, frame = self._queue.popleft()
                 self._busy = True
