@@ -316,8 +316,8 @@ def test_play_wait_chain_starts_when_the_chain_is_matched(default_bag, fast_para
     assert res.returncode == 0, res.stdout + res.stderr
     assert 'warning' not in res.stderr and 'Traceback' not in res.stderr, res.stderr
     assert all(c in (0, -2) for c in codes.values()), (codes, chain.logs())
-    want = [stamp_ns(m) for m in bag[names.TOPIC_IMAGE]]
-    missing = [i for i, t in enumerate(want) if t not in set(chain.statuses)]
+    want, got = [stamp_ns(m) for m in bag[names.TOPIC_IMAGE]], set(chain.statuses)
+    missing = [i for i, t in enumerate(want) if t not in got]
     assert not missing and len(chain.statuses) == n, (f'frames without a status: {_spans(missing)}', res.stderr)
 
 

@@ -383,8 +383,8 @@ class PacedPublisher(_QueueThread):
 
     A stage that releases many held frames at once (the fitter at its first key frame) would otherwise send
     them as one burst of large messages, which the transport can drop (reliable delivery repairs that only
-    later, and never if the writer dies first); pacing them on the worker thread made the frames that arrived
-    meanwhile wait for the whole batch. Here the worker queues a frame's messages and goes on; a frame is
+    later, and never if the writer dies first); paced on the worker thread, they would make the frames that
+    arrive meanwhile wait for the whole batch. Here the worker queues a frame's messages and goes on; a frame is
     published ``min_interval_s`` after the one before at the earliest, and at once when the stream is no
     faster than that.
 
