@@ -204,11 +204,14 @@ class Chain:
         self.player = Player(self.node, qos=player_qos)
         self.lock = threading.Lock()
         self.statuses: list[int] = []
+        self.shed: list[str] = []  # the details of the statuses that say shed
         self.joint_states = 0
 
         def on_status(m):
             with self.lock:
                 self.statuses.append(stamp_ns(m))
+                if m.reason == FrameStatus.REASON_SHED:
+                    self.shed.append(m.detail)
 
         def on_js(_m):
             with self.lock:
@@ -319,6 +322,36 @@ def test_play_wait_chain_starts_when_the_chain_is_matched(default_bag, fast_para
     want, got = [stamp_ns(m) for m in bag[names.TOPIC_IMAGE]], set(chain.statuses)
     missing = [i for i, t in enumerate(want) if t not in got]
     assert not missing and len(chain.statuses) == n, (f'frames without a status: {_spans(missing)}', res.stderr)
+
+
+def test_play_max_ahead_unpaced_sheds_nothing(default_bag, fast_params, tmp_path):
+    """`play -r 0 --max-ahead 4`: as fast as the chain takes the images, and the tracker sheds none (without a
+    limit, images faster than it takes them are shed: test_a_10x_burst_is_shed_and_every_frame_accounted_for)."""
+    import subprocess
+
+    from gait_bringup.live import find_executable
+
+    bag = read_bag(default_bag)
+    n = len(bag[names.TOPIC_IMAGE])
+    chain = Chain(tmp_path, fast_params, 'reliable', 'reliable')
+    try:
+        status = '/' + names.TOPIC_STATUS
+        assert _wait(lambda: chain.sub.get_publisher_count() >= 1 and not chain.watch.unmatched([status]), 60), \
+            chain.watch.unmatched([status])
+        env = dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN_ID), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+        res = subprocess.run([find_executable('gait_bringup', 'play'), str(default_bag), '-r', '0', '--wait-chain',
+                              '--wait-timeout', '60', '--max-ahead', '4', '--ahead-timeout', '30'],
+                             capture_output=True, text=True, timeout=240, env=env, stdin=subprocess.DEVNULL)
+        chain.wait_statuses(n)
+    finally:
+        codes = chain.close()
+    assert res.returncode == 0, res.stdout + res.stderr
+    assert 'Traceback' not in res.stderr, res.stderr
+    assert all(c in (0, -2) for c in codes.values()), (codes, chain.logs())
+    assert f'flow: at most 4 images ahead of the chain: {n} answered' in res.stdout, res.stdout
+    assert '0 given up' in res.stdout, res.stdout
+    assert len(chain.statuses) == n, (len(chain.statuses), res.stdout)
+    assert not [d for d in chain.shed if 'tracker' in d], chain.shed
 
 
 def test_mismatched_qos_is_reported_not_silent(default_bag, fast_params, tmp_path):

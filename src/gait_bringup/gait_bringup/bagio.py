@@ -9,6 +9,7 @@ import array
 import importlib
 import os
 import shutil
+import struct
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -165,6 +166,13 @@ def serialize_cdr(msg, msgtype: str | None = None) -> memoryview:
     ts = typestore()
     msgtype = msgtype or msgtype_of(msg)
     return ts.serialize_cdr(_converter(ts, msgtype)(msg), msgtype, little_endian=True)
+
+
+def cdr_stamp_ns(raw: bytes | memoryview) -> int:
+    """Header stamp (ns) of a CDR-serialised message that starts with a std_msgs/Header."""
+    endian = '<' if raw[1] & 1 else '>'
+    sec, nsec = struct.unpack_from(endian + 'iI', raw, 4)
+    return sec * 1_000_000_000 + nsec
 
 
 def ros_message_class(msgtype: str):

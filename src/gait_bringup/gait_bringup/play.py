@@ -4,11 +4,14 @@ from __future__ import annotations
 
 import argparse
 import sys
+import threading
 import time
+from collections import Counter
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
-from gait_bringup.bagio import BagError, ReadReport, read_raw, ros_message_class
+from gait_bringup.bagio import BagError, ReadReport, cdr_stamp_ns, read_raw, ros_message_class
+from gait_common import names
 from gait_common.errors import ConfigError
 
 if TYPE_CHECKING:
@@ -23,6 +26,103 @@ def _qos(kind: str):
     # KEEP_ALL: a KEEP_LAST writer discards samples its reliable readers have not acknowledged yet, so a replay
     # on a loaded machine could lose images at the player.
     return QOS_INPUT_KEEP_ALL if kind == 'reliable' else qos_profile_sensor_data
+
+
+class AheadLimit:
+    """Flow control for a fast replay: at most ``limit`` images on ``topic`` published that the chain has not
+    answered yet.
+
+    The answer to an image is the message with its stamp on the chain's first stage's output (the tracker's
+    ``gait/tracks``: one per image, whatever happened to it): the player feeds them to :meth:`answered`. Unpaced
+    with a limit, the player offers images as fast as the chain takes them, and the tracker, whose backlog stays
+    under the limit, sheds none. An image not answered within ``timeout_s`` (an answer lost, a node restarted)
+    stops being waited for: the replay goes on and the wait is counted in ``timeouts``.
+
+    Thread-safe: answers may come from another thread's executor. Without one, :meth:`wait` takes a ``spin``
+    callable (``spin(timeout_s)``) that lets the answers in.
+    """
+
+    def __init__(self, limit: int, *, topic: str = names.TOPIC_IMAGE, timeout_s: float = 2.0,
+                 clock: Callable[[], float] = time.monotonic) -> None:
+        if limit < 1:
+            msg = f'the limit of images ahead must be >= 1, got {limit}'
+            raise ConfigError(msg)
+        if not timeout_s > 0:
+            msg = f'the timeout of a wait for an answer must be > 0, got {timeout_s}'
+            raise ConfigError(msg)
+        self.limit, self.timeout_s, self.clock = int(limit), float(timeout_s), clock
+        self.topic = '/' + topic.lstrip('/')
+        self._cond = threading.Condition()
+        self._pending: Counter[int] = Counter()  # stamps sent and not answered (an image stamp may repeat)
+        self._order: list[int] = []  # the same stamps in the order sent
+        #: Waits given up after ``timeout_s``; images answered; the longest wait (s).
+        self.timeouts = 0
+        self.answers = 0
+        self.max_wait_s = 0.0
+
+    @property
+    def pending(self) -> int:
+        with self._cond:
+            return sum(self._pending.values())
+
+    def applies(self, topic: str) -> bool:
+        return '/' + topic.lstrip('/') == self.topic
+
+    def sent(self, stamp_ns: int) -> None:
+        """Call just before the image is published (its answer can come at once)."""
+        with self._cond:
+            self._pending[stamp_ns] += 1
+            self._order.append(stamp_ns)
+
+    def answered(self, stamp_ns: int) -> None:
+        """The chain's answer to the image with this stamp (answers to images not sent here are ignored)."""
+        with self._cond:
+            if self._pending.get(stamp_ns, 0) <= 0:
+                return
+            self._pending[stamp_ns] -= 1
+            if self._pending[stamp_ns] == 0:
+                del self._pending[stamp_ns]
+            self._order.remove(stamp_ns)
+            self.answers += 1
+            self._cond.notify_all()
+
+    def answered_raw(self, raw: bytes | memoryview) -> None:
+        """:meth:`answered` from an answer's CDR bytes (a message that starts with a std_msgs/Header)."""
+        self.answered(cdr_stamp_ns(raw))
+
+    def wait(self, spin: Callable[[float], None] | None = None, *, room_for: int | None = None) -> bool:
+        """Block until fewer than ``limit`` images (``room_for``, if given) are unanswered; False if the oldest
+        was given up instead."""
+        limit = self.limit if room_for is None else room_for
+        t0 = self.clock()
+        deadline = t0 + self.timeout_s
+        while True:
+            with self._cond:
+                if sum(self._pending.values()) < limit:
+                    self.max_wait_s = max(self.max_wait_s, self.clock() - t0)
+                    return True
+                left = deadline - self.clock()
+                if left <= 0:
+                    oldest = self._order.pop(0)
+                    self._pending[oldest] -= 1
+                    if self._pending[oldest] == 0:
+                        del self._pending[oldest]
+                    self.timeouts += 1
+                    self.max_wait_s = max(self.max_wait_s, self.clock() - t0)
+                    return False
+                if spin is None:
+                    self._cond.wait(min(left, 0.05))
+                    continue
+            spin(min(left, 0.01))
+
+    def drain(self, spin: Callable[[float], None] | None = None) -> None:
+        """Wait for the answers to every image sent (each for at most ``timeout_s``, as :meth:`wait`)."""
+        while self.pending:
+            self.wait(spin, room_for=1)
+
+    def summary(self) -> str:
+        return (f'at most {self.limit} images ahead of the chain: {self.answers} answered, longest wait '
+                f'{self.max_wait_s:.2f} s, {self.timeouts} given up after {self.timeout_s:g} s')
 
 
 class Player:
@@ -73,7 +173,11 @@ class Player:
                 except BagError as err:
                     self.report.errors.append(str(err))
 
-    def play(self, path, *, rate: float = 1.0, topics=None, should_stop=lambda: False) -> dict[str, int]:
+    def play(self, path, *, rate: float = 1.0, topics=None, should_stop=lambda: False,
+             ahead: AheadLimit | None = None, spin: Callable[[float], None] | None = None) -> dict[str, int]:
+        """Publish the bag's messages (``topics`` only, if given); with ``ahead``, its topic's messages wait for
+        room (:meth:`AheadLimit.wait`, with ``spin``) before they are published, and the last ones' answers are
+        waited for (:meth:`AheadLimit.drain`) before this returns."""
         start_wall = None
         start_bag = None
         for topic, msgtype, t_ns, raw in read_raw(path, topics=topics, report=self.report):
@@ -98,10 +202,15 @@ class Player:
                 c = self._clock_cls()
                 c.clock.sec, c.clock.nanosec = divmod(t_ns, 1_000_000_000)
                 self.clock_pub.publish(c)
+            if ahead is not None and ahead.applies(topic):
+                ahead.wait(spin)
+                ahead.sent(cdr_stamp_ns(raw))
             pub.publish(raw)
             self.published[topic] = self.published.get(topic, 0) + 1
             if self.on_publish is not None:
                 self.on_publish(topic, raw)
+        if ahead is not None:
+            ahead.drain(spin)
         return self.published
 
 
@@ -133,16 +242,37 @@ def main(argv=None) -> int:
                     help='wait until the gait nodes are up and every link from this player through the chain is '
                          'matched (the nodes\' /diagnostics against the graph) before playing')
     ap.add_argument('--wait-timeout', type=float, default=10.0, help='seconds for either wait (then play anyway)')
+    ap.add_argument('--max-ahead', type=int, default=0, metavar='N',
+                    help='at most N images published that the tracker has not answered yet on gait/tracks (with '
+                         '-r 0: as fast as the chain takes them, none shed by the tracker); 0 = no limit')
+    ap.add_argument('--ahead-timeout', type=float, default=2.0, metavar='S',
+                    help='with --max-ahead: seconds to wait for an answer before going on without it')
     args, ros_args = ap.parse_known_args(argv)
     if args.rate < 0:
         print(f'play: error: --rate must be >= 0, got {args.rate}', file=sys.stderr)
         return 2
+    ahead = None
+    if args.max_ahead:
+        try:
+            ahead = AheadLimit(args.max_ahead, timeout_s=args.ahead_timeout)
+        except ConfigError as err:
+            print(f'play: error: {err}', file=sys.stderr)
+            return 2
     rclpy.init(args=ros_args or None)
     node = rclpy.create_node('gait_player')
     code = 0
     try:
         player = Player(node, qos=args.qos, publish_clock=args.clock)
         player.prepare(args.bag, args.topics)
+        spin = None
+        if ahead is not None:
+            from gait_common.node_util import QOS_STREAM
+            from gait_msgs.msg import Tracks
+
+            node.create_subscription(Tracks, names.TOPIC_TRACKS, ahead.answered_raw, QOS_STREAM, raw=True)
+
+            def spin(timeout_s: float) -> None:
+                rclpy.spin_once(node, timeout_sec=timeout_s)
         if args.wait_subscribers and player.publishers:
             first = next(iter(player.publishers.values()))
             if not wait_for_subscribers(node, first, args.wait_subscribers, args.wait_timeout):
@@ -158,13 +288,15 @@ def main(argv=None) -> int:
         total = 0
         while True:
             before = sum(player.published.values())
-            counts = player.play(args.bag, rate=args.rate, topics=args.topics)
+            counts = player.play(args.bag, rate=args.rate, topics=args.topics, ahead=ahead, spin=spin)
             total = sum(counts.values())
             if not args.loop or total == before:
                 break
         for topic, n in sorted(counts.items()):
             print(f'{topic}: {n} messages')
         print(f'input: {player.report.summary()}')
+        if ahead is not None:
+            print(f'flow: {ahead.summary()}')
         for key, n in sorted(player.report.skipped_unknown_type.items()):
             print(f'skipped: {n} messages on {key} (not CDR or no schema)')
         for (topic, msgtype), n in sorted(player.type_conflicts.items()):

@@ -82,10 +82,13 @@ class Plan:
     sustained_frames: int = 0
 
 
-#: Rate (x the bag's 30 fps) at which the sustained run offers its frames: above what the chain answers here.
+#: Rate (x the bag's 30 fps) at which the sustained run offers its frames, open loop.
 SUSTAINED_RATE = 3.0
 #: Runs of the sustained case.
 SUSTAINED_RUNS = 3
+#: The unpaced chain run's flow control (``play --max-ahead``): images published ahead of the tracker's answers.
+#: Its open-loop twin (every image at once, the ``burst`` role) is reported beside it.
+MAX_AHEAD = 4
 
 FULL = Plan(False, None, (1, 4, 16), ((640, 480), (1280, 720)), 150, ('bundled', 'casia', 'davis'), True, 2, 600)
 QUICK = Plan(True, 40, (1, 3), ((1280, 720),), 60, ('bundled',), False, 1)
@@ -192,9 +195,8 @@ def derive_bag(src, dst, *, max_frames: int | None = None, size: tuple[int, int]
     import cv2
     from rclpy.serialization import deserialize_message
 
-    from gait_bringup.bagio import BagWriter, read_raw, ros_message_class
+    from gait_bringup.bagio import BagWriter, cdr_stamp_ns, read_raw, ros_message_class
     from gait_common.msgconv import fill_image_msg, image_msg_to_array, mask_msg_to_bool
-    from gait_eval.bench_live import cdr_stamp_ns
 
     per_frame = {names.TOPIC_IMAGE, names.TOPIC_MASK, names.TOPIC_CAMERA_INFO, names.TOPIC_GT_JOINT_STATES}
     stamps, first = [], None
@@ -827,13 +829,17 @@ def run_live_suite(work: Path, inp: Input, log: Log, plan: Plan) -> list[dict]:
 
     runs: list[dict] = []
 
-    def one(kind: str, rate: float, role: str, bag: Path | None = None, rep: int = 0) -> dict:
+    def one(kind: str, rate: float, role: str, bag: Path | None = None, rep: int = 0, max_ahead: int = 0) -> dict:
         label = f'{kind} @ ' + (f'{rate * inp.fps:.3g} fps' if rate else 'unpaced')
+        if max_ahead:
+            label += f' (at most {max_ahead} ahead)'
+        elif not rate and kind.startswith('chain'):
+            label += ' (open loop)'
         if role == 'light':
             label += ' (light load)'
         if role == 'sustained':
             label += f' ({plan.sustained_frames} frames, sustained, run {rep + 1})'
-        r = bench_live.run(bag or inp.bag, kind=kind, rate=rate, bag_fps=inp.fps, name=label,
+        r = bench_live.run(bag or inp.bag, kind=kind, rate=rate, bag_fps=inp.fps, name=label, max_ahead=max_ahead,
                            log_dir=work / 'live' / f'{kind.replace(":", "_")}_{role}{rep or ""}')
         d = r.as_dict()
         d['role'] = role
@@ -860,7 +866,8 @@ def run_live_suite(work: Path, inp: Input, log: Log, plan: Plan) -> list[dict]:
 
     one('chain', 1.0, 'paced')
     one('chain:refined', 1.0, 'refined')
-    top = one('chain', 0.0, 'max')
+    top = one('chain', 0.0, 'max', max_ahead=MAX_AHEAD)
+    one('chain', 0.0, 'burst')
     if not plan.quick and top['sustained_fps'] and math.isfinite(top['sustained_fps']):
         one('chain', min(1.0, 0.5 * top['sustained_fps'] / inp.fps), 'light')
     if plan.sustained_frames:
@@ -1262,8 +1269,10 @@ def write_report(path: Path, *, plan, machine, log, inputs, skipped, offline, an
           'JointState with stamp s minus publication of the image with stamp s, both on the bench process\'s '
           'monotonic clock. Dropped = images that got no FrameStatus ("lost") or were answered `skipped: shed` '
           '(dropped by the chain under overload). Sustained fps = JointStates / (last JointState - first image); '
-          'answered fps = FrameStatuses / (last status - first image). Light load = paced at half the unpaced '
-          'sustained rate. Steady state = the images sent after the first JointState came back. CPU per node = utime + stime from `/proc/PID/stat` between "ready" and the '
+          'answered fps = FrameStatuses / (last status - first image). Unpaced = as fast as the chain takes the '
+          f'images: at most {MAX_AHEAD} published that the tracker has not answered on `gait/tracks` yet '
+          '(`play --max-ahead`); "open loop" = every image at once, what the chain cannot take it sheds. '
+          'Light load = paced at half the unpaced sustained rate. Steady state = the images sent after the first JointState came back. CPU per node = utime + stime from `/proc/PID/stat` between "ready" and the '
           'last answer; % = of one core over that span. "Held" frames are those the fitter keeps until the '
           'first key frame reaches it (index < the first KeyFrame\'s `confirmed_frame_index`); "at once" are '
           'the others.',
@@ -1339,12 +1348,18 @@ def target_rows(plan, inputs, offline, analyses, mpa, live) -> list[str]:
     # 3. live
     by = {(r['kind'], r['role']): r for r in live}
     c_max, c_pace, c_light = by.get(('chain', 'max')), by.get(('chain', 'paced')), by.get(('chain', 'light'))
-    t_max = by.get(('relay:chain', 'max'))
+    t_max, c_burst = by.get(('relay:chain', 'max')), by.get(('chain', 'burst'))
     if c_max:
-        tr = f'; transport alone (relays) {t_max["sustained_fps"]:.0f} fps' if t_max else ''
+        tr = f'; transport alone (relays, open loop) {t_max["sustained_fps"]:.0f} fps' if t_max else ''
+        flow = (f'unpaced with at most {c_max["ahead"]["limit"]} images ahead of the tracker answers '
+                f'(`play --max-ahead`; {c_max["ahead"]["timeouts"]} waits given up)' if c_max.get('ahead')
+                else 'unpaced')
+        burst = (f'; open loop (all {c_burst["frames"]} images sent in {c_burst["play_s"]:.2f} s): '
+                 f'{c_burst["sustained_fps"]:.1f} JointStates/s, {c_burst["joint_states"]} JointStates, '
+                 f'{c_burst["shed"]} shed, {c_burst["lost"]} lost' if c_burst else '')
         rows.append(['live chain sustains >= 100 fps (720x480 rgb8)',
-                     f'{c_max["sustained_fps"]:.1f} JointStates/s unpaced; {c_max["dropped"]} of {c_max["frames"]} '
-                     f'dropped ({c_max["shed"]} shed, {c_max["lost"]} lost){tr}',
+                     f'{c_max["sustained_fps"]:.1f} JointStates/s {flow}; {c_max["dropped"]} of {c_max["frames"]} '
+                     f'dropped ({c_max["shed"]} shed, {c_max["lost"]} lost){burst}{tr}',
                      f'{c_max["sustained_fps"] / 100:.2f}x of 100 fps', verdict(c_max['sustained_fps'] >= 100)])
         sus_runs = [r for r in live if r['kind'] == 'chain' and r['role'] == 'sustained'
                     and r['window']['rate'] is not None]
@@ -1356,7 +1371,7 @@ def target_rows(plan, inputs, offline, analyses, mpa, live) -> list[str]:
                    f'frame\'s hold and burst apart) to the last image sent, in {len(sus_runs)} runs: '
                    + ', '.join(f'{r["window"]["rate"]:.1f} ({r["shed"]} shed)' for r in sus_runs))
         rows.append(['live chain sustains >= 60 JointStates/s unpaced (720x480 rgb8)',
-                     f'{c_max["sustained_fps"]:.1f} JointStates/s unpaced ({c_max["frames"]} frames){sus}',
+                     f'{c_max["sustained_fps"]:.1f} JointStates/s {flow} ({c_max["frames"]} frames){burst}{sus}',
                      f'{c_max["sustained_fps"] / 60:.2f}x of 60', verdict(c_max['sustained_fps'] >= 60)])
     if c_pace:
         p95 = c_pace['lat_ms']['at_once']['p95']

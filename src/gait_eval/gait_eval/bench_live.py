@@ -17,7 +17,6 @@ from __future__ import annotations
 import os
 import random
 import signal
-import struct
 import subprocess
 import sys
 import threading
@@ -26,6 +25,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TextIO, TypedDict
 
+from gait_bringup.bagio import cdr_stamp_ns
 from gait_common import names
 
 #: Topics the player publishes (the ground-truth topics of synthetic bags are not played).
@@ -73,13 +73,6 @@ def proc_peak_rss_mb(pid: int) -> float | None:
     return None
 
 
-def cdr_stamp_ns(raw: bytes) -> int:
-    """Header stamp of a CDR-serialised message that starts with a std_msgs/Header."""
-    endian = '<' if raw[1] & 1 else '>'
-    sec, nsec = struct.unpack_from(endian + 'iI', raw, 4)
-    return sec * 1_000_000_000 + nsec
-
-
 @dataclass
 class LiveRun:
     """What one live run measured (times in s)."""
@@ -112,6 +105,8 @@ class LiveRun:
     returncodes: dict[str, int] = field(default_factory=dict)
     log_tails: dict[str, str] = field(default_factory=dict)
     error: str = ''
+    #: With ``max_ahead``: the limit, the waits given up and the longest wait (s).
+    ahead: dict = field(default_factory=dict)
 
     @property
     def lost(self) -> int:
@@ -201,19 +196,20 @@ def _commands(kind: str, params_file: str) -> dict[str, list[str]]:
 
 def run(bag, *, kind: str = 'chain', rate: float = 1.0, bag_fps: float = 30.0, name: str = '',
         params_file=None, log_dir, settle_s: float = 6.0, discovery_timeout_s: float = 30.0,
-        max_s: float = 300.0) -> LiveRun:
-    """Play ``bag`` (its input topics) at ``rate`` (1 = the bag's timing, 0 = unpaced) through ``kind``."""
+        max_s: float = 300.0, max_ahead: int = 0) -> LiveRun:
+    """Play ``bag`` (its input topics) at ``rate`` (1 = the bag's timing, 0 = unpaced) through ``kind``;
+    ``max_ahead`` > 0: at most that many images ahead of the first stage's answers (``play --max-ahead``)."""
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
     from rclpy.serialization import deserialize_message
-    from sensor_msgs.msg import JointState
+    from sensor_msgs.msg import Image, JointState
 
     from gait_bringup.live import close_context
     from gait_bringup.pipeline import default_params_file
-    from gait_bringup.play import Player
+    from gait_bringup.play import AheadLimit, Player
     from gait_bringup.readiness import ChainWatch, chain_topics
-    from gait_msgs.msg import FrameStatus, KeyFrame
+    from gait_msgs.msg import FrameStatus, KeyFrame, Tracks
 
     if kind not in KINDS:
         msg = f'kind must be one of {KINDS}, got {kind!r}'
@@ -276,6 +272,11 @@ def run(bag, *, kind: str = 'chain', rate: float = 1.0, bag_fps: float = 30.0, n
                                                              raw=True),
                 names.TOPIC_JOINT_STATES: node.create_subscription(JointState, names.TOPIC_JOINT_STATES, on_js,
                                                                    qos, raw=True)}
+        ahead = AheadLimit(max_ahead) if max_ahead > 0 else None
+        if ahead is not None:  # the first stage's output: the tracker's tracks, or the first relay's images
+            stage1 = names.TOPIC_TRACKS if kind in ('chain', 'chain:refined', 'relay:chain') else 'relay/image_1'
+            stage1_type = Tracks if stage1 == names.TOPIC_TRACKS else Image
+            subs[stage1] = node.create_subscription(stage1_type, stage1, ahead.answered_raw, qos, raw=True)
         if kind.startswith('chain'):
             subs[names.TOPIC_KEY_FRAMES] = node.create_subscription(KeyFrame, names.TOPIC_KEY_FRAMES, on_kf,
                                                                     qos, raw=True)
@@ -324,7 +325,7 @@ def run(bag, *, kind: str = 'chain', rate: float = 1.0, bag_fps: float = 30.0, n
 
         def play():
             try:
-                player.play(bag, rate=rate, topics=INPUT_TOPICS)
+                player.play(bag, rate=rate, topics=INPUT_TOPICS, ahead=ahead)
             finally:
                 state['done'] = True
 
@@ -358,6 +359,8 @@ def run(bag, *, kind: str = 'chain', rate: float = 1.0, bag_fps: float = 30.0, n
         result.peak_rss_mb = {n: v for n, p in procs.procs.items() if (v := proc_peak_rss_mb(p.pid)) is not None}
         result.bench_cpu_s = time.process_time() - bench_cpu0
         result.frames = player.published.get(image_topic, 0)
+        if ahead is not None:
+            result.ahead = {'limit': ahead.limit, 'timeouts': ahead.timeouts, 'max_wait_s': ahead.max_wait_s}
     except Exception as err:  # noqa: BLE001 - a failed run is reported, the bench goes on
         result.error = f'{type(err).__name__}: {err}'
     finally:
