@@ -77,8 +77,8 @@ class Plan:
     #: figure is that of its least-disturbed round (lowest CPU; MediaPipe: highest fps). The shared host's
     #: speed drifts by up to 1.5x within minutes, so one round can favour either side of a ratio.
     rounds: int = 1
-    #: Frames of the longer 720x480 walk offered to the chain faster than it can answer (0: no such run), for a
-    #: sustained rate that the first key frame's hold and burst do not dominate.
+    #: Frames of the longer 720x480 walk offered to the chain open loop at ``SUSTAINED_RATE`` times real time (0:
+    #: no such run), for a sustained rate that the first key frame's hold and burst do not dominate.
     sustained_frames: int = 0
 
 
@@ -1367,7 +1367,7 @@ def target_rows(plan, inputs, offline, analyses, mpa, live) -> list[str]:
         if sus_runs:
             c0 = sus_runs[0]
             sus = (f'; the longer walk offered at {SUSTAINED_RATE * c0["bag_fps"]:.0f} fps for {c0["frames"]} frames '
-                   f'(more than the chain answers), JointStates a second from 1 s after the first one (the first key '
+                   f'(open loop), JointStates a second from 1 s after the first one (the first key '
                    f'frame\'s hold and burst apart) to the last image sent, in {len(sus_runs)} runs: '
                    + ', '.join(f'{r["window"]["rate"]:.1f} ({r["shed"]} shed)' for r in sus_runs))
         rows.append(['live chain sustains >= 60 JointStates/s unpaced (720x480 rgb8)',
