@@ -294,14 +294,14 @@ def test_best_effort_input_with_reliable_internal_streams(default_bag, fast_para
         assert 'incompatible QoS' not in text and 'Traceback' not in text, (name, text[-2000:])
 
 
-def test_play_wait_chain_starts_when_the_chain_is_matched(default_bag, fast_params, tmp_path):
-    """`play --wait-chain` started with the nodes: it waits for them (no warning), and every image gets its status."""
+def _play_through_chain(default_bag, fast_params, tmp_path, *args: str, timeout: float = 180.0):
+    """The `play` executable with ``args`` against the three nodes, once they and this test's status reader are
+    matched; ``(play's CompletedProcess, the Chain (closed), the nodes' exit codes, the bag's images)``."""
     import subprocess
 
     from gait_bringup.live import find_executable
 
-    bag = read_bag(default_bag)
-    n = len(bag[names.TOPIC_IMAGE])
+    images = read_bag(default_bag)[names.TOPIC_IMAGE]
     chain = Chain(tmp_path, fast_params, 'reliable', 'reliable')
     try:
         # This test's own status reader is its own business: matched by the fitter before play starts (play
@@ -311,43 +311,33 @@ def test_play_wait_chain_starts_when_the_chain_is_matched(default_bag, fast_para
             chain.watch.unmatched([status])
         env = dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN_ID), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
         res = subprocess.run([find_executable('gait_bringup', 'play'), str(default_bag), '--wait-chain',
-                              '--wait-timeout', '60'], capture_output=True, text=True, timeout=180, env=env,
-                             stdin=subprocess.DEVNULL)
-        chain.wait_statuses(n)
-    finally:
-        codes = chain.close()
-    assert res.returncode == 0, res.stdout + res.stderr
-    assert 'warning' not in res.stderr and 'Traceback' not in res.stderr, res.stderr
-    assert all(c in (0, -2) for c in codes.values()), (codes, chain.logs())
-    want, got = [stamp_ns(m) for m in bag[names.TOPIC_IMAGE]], set(chain.statuses)
-    missing = [i for i, t in enumerate(want) if t not in got]
-    assert not missing and len(chain.statuses) == n, (f'frames without a status: {_spans(missing)}', res.stderr)
-
-
-def test_play_max_ahead_unpaced_sheds_nothing(default_bag, fast_params, tmp_path):
-    """`play -r 0 --max-ahead 4`: as fast as the chain takes the images, and the tracker sheds none (without a
-    limit, images faster than it takes them are shed: test_a_10x_burst_is_shed_and_every_frame_accounted_for)."""
-    import subprocess
-
-    from gait_bringup.live import find_executable
-
-    bag = read_bag(default_bag)
-    n = len(bag[names.TOPIC_IMAGE])
-    chain = Chain(tmp_path, fast_params, 'reliable', 'reliable')
-    try:
-        status = '/' + names.TOPIC_STATUS
-        assert _wait(lambda: chain.sub.get_publisher_count() >= 1 and not chain.watch.unmatched([status]), 60), \
-            chain.watch.unmatched([status])
-        env = dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN_ID), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
-        res = subprocess.run([find_executable('gait_bringup', 'play'), str(default_bag), '-r', '0', '--wait-chain',
-                              '--wait-timeout', '60', '--max-ahead', '4', '--ahead-timeout', '30'],
-                             capture_output=True, text=True, timeout=240, env=env, stdin=subprocess.DEVNULL)
-        chain.wait_statuses(n)
+                              '--wait-timeout', '60', *args], capture_output=True, text=True, timeout=timeout,
+                             env=env, stdin=subprocess.DEVNULL)
+        chain.wait_statuses(len(images))
     finally:
         codes = chain.close()
     assert res.returncode == 0, res.stdout + res.stderr
     assert 'Traceback' not in res.stderr, res.stderr
     assert all(c in (0, -2) for c in codes.values()), (codes, chain.logs())
+    return res, chain, images
+
+
+def test_play_wait_chain_starts_when_the_chain_is_matched(default_bag, fast_params, tmp_path):
+    """`play --wait-chain` started with the nodes: it waits for them (no warning), and every image gets its status."""
+    res, chain, images = _play_through_chain(default_bag, fast_params, tmp_path)
+    assert 'warning' not in res.stderr, res.stderr
+    want, got = [stamp_ns(m) for m in images], set(chain.statuses)
+    missing = [i for i, t in enumerate(want) if t not in got]
+    assert not missing and len(chain.statuses) == len(images), (f'frames without a status: {_spans(missing)}',
+                                                                res.stderr)
+
+
+def test_play_max_ahead_unpaced_sheds_nothing(default_bag, fast_params, tmp_path):
+    """`play -r 0 --max-ahead 4`: as fast as the chain takes the images, and the tracker sheds none (without a
+    limit, images faster than it takes them are shed: test_a_10x_burst_is_shed_and_every_frame_accounted_for)."""
+    res, chain, images = _play_through_chain(default_bag, fast_params, tmp_path, '-r', '0', '--max-ahead', '4',
+                                             '--ahead-timeout', '30', timeout=240.0)
+    n = len(images)
     assert f'flow: at most 4 images ahead of the chain: {n} answered' in res.stdout, res.stdout
     assert '0 given up' in res.stdout, res.stdout
     assert len(chain.statuses) == n, (len(chain.statuses), res.stdout)
