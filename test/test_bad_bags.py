@@ -481,6 +481,17 @@ def test_play_wait_chain_without_the_nodes_says_what_is_missing_and_plays(bags):
 
 
 @pytest.mark.live
+def test_play_max_ahead_without_the_nodes_warns_once_gives_up_each_image_and_finishes(bags):
+    res = run_cmd('play', bags['default'], '-r', '0', '--max-ahead', '2', '--ahead-timeout', '0.05')
+    text = assert_clean(res)
+    assert res.returncode == 0, text
+    assert res.stderr.count('no answer on gait/tracks') == 1 and 'is the tracker running?' in res.stderr, text
+    assert 'flow: at most 2 images ahead of the chain: 0 answered' in res.stdout, text
+    assert '80 given up after 0.05 s' in res.stdout, text
+    assert '/camera/image_raw: 80 messages' in res.stdout, text
+
+
+@pytest.mark.live
 def test_play_reports_the_non_cdr_messages_it_skipped(bags):
     """Messages that are not CDR (here JSON) are counted in play's report, like process's."""
     res = run_cmd('play', bags['foreign_type'], '-r', '0')

@@ -43,7 +43,8 @@ class AheadLimit:
     """
 
     def __init__(self, limit: int, *, topic: str = names.TOPIC_IMAGE, timeout_s: float = 2.0,
-                 clock: Callable[[], float] = time.monotonic) -> None:
+                 clock: Callable[[], float] = time.monotonic,
+                 on_give_up: Callable[[int], None] | None = None) -> None:
         if limit < 1:
             msg = f'the limit of images ahead must be >= 1, got {limit}'
             raise ConfigError(msg)
@@ -51,6 +52,8 @@ class AheadLimit:
             msg = f'the timeout of a wait for an answer must be > 0, got {timeout_s}'
             raise ConfigError(msg)
         self.limit, self.timeout_s, self.clock = int(limit), float(timeout_s), clock
+        #: Called with the stamp of each image given up (outside the lock).
+        self.on_give_up = on_give_up
         self.topic = '/' + topic.lstrip('/')
         self._cond = threading.Condition()
         self._pending: Counter[int] = Counter()  # stamps sent and not answered (an image stamp may repeat)
@@ -109,11 +112,15 @@ class AheadLimit:
                         del self._pending[oldest]
                     self.timeouts += 1
                     self.max_wait_s = max(self.max_wait_s, self.clock() - t0)
-                    return False
+                    gave_up = oldest
+                    break
                 if spin is None:
                     self._cond.wait(min(left, 0.05))
                     continue
             spin(min(left, 0.01))
+        if self.on_give_up is not None:
+            self.on_give_up(gave_up)
+        return False
 
     def drain(self, spin: Callable[[float], None] | None = None) -> None:
         """Wait for the answers to every image sent (each for at most ``timeout_s``, as :meth:`wait`)."""
@@ -253,8 +260,13 @@ def main(argv=None) -> int:
         return 2
     ahead = None
     if args.max_ahead:
+        def give_up(stamp_ns: int) -> None:
+            if ahead is not None and ahead.timeouts == 1:  # said once; the count is in the flow: line
+                print(f'play: warning: no answer on {names.TOPIC_TRACKS} to the image stamped {stamp_ns} within '
+                      f'{args.ahead_timeout:g} s; going on without it (is the tracker running?)', file=sys.stderr)
+
         try:
-            ahead = AheadLimit(args.max_ahead, timeout_s=args.ahead_timeout)
+            ahead = AheadLimit(args.max_ahead, timeout_s=args.ahead_timeout, on_give_up=give_up)
         except ConfigError as err:
             print(f'play: error: {err}', file=sys.stderr)
             return 2

@@ -50,13 +50,14 @@ def test_answers_to_images_not_sent_are_ignored_and_repeated_stamps_count_twice(
 
 
 def test_an_image_never_answered_is_given_up_after_the_timeout_and_counted():
-    a = AheadLimit(1, timeout_s=0.15)
+    given_up = []
+    a = AheadLimit(1, timeout_s=0.15, on_give_up=given_up.append)
     a.sent(1)
     t0 = time.monotonic()
     assert a.wait() is False
     waited = time.monotonic() - t0
     assert 0.14 <= waited < 2.0, waited
-    assert a.timeouts == 1 and a.pending == 0
+    assert a.timeouts == 1 and a.pending == 0 and given_up == [1]
     assert a.wait() is True, 'the one given up no longer holds the replay'
     assert '1 given up after 0.15 s' in a.summary()
 
