@@ -6,7 +6,6 @@ import argparse
 import sys
 import threading
 import time
-from collections import Counter
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
@@ -56,8 +55,7 @@ class AheadLimit:
         self.on_give_up = on_give_up
         self.topic = '/' + topic.lstrip('/')
         self._cond = threading.Condition()
-        self._pending: Counter[int] = Counter()  # stamps sent and not answered (an image stamp may repeat)
-        self._order: list[int] = []  # the same stamps in the order sent
+        self._pending: list[int] = []  # stamps sent and not answered, oldest first (an image stamp may repeat)
         #: Waits given up after ``timeout_s``; images answered; the longest wait (s).
         self.timeouts = 0
         self.answers = 0
@@ -66,7 +64,7 @@ class AheadLimit:
     @property
     def pending(self) -> int:
         with self._cond:
-            return sum(self._pending.values())
+            return len(self._pending)
 
     def applies(self, topic: str) -> bool:
         return '/' + topic.lstrip('/') == self.topic
@@ -74,18 +72,14 @@ class AheadLimit:
     def sent(self, stamp_ns: int) -> None:
         """Call just before the image is published (its answer can come at once)."""
         with self._cond:
-            self._pending[stamp_ns] += 1
-            self._order.append(stamp_ns)
+            self._pending.append(stamp_ns)
 
     def answered(self, stamp_ns: int) -> None:
         """The chain's answer to the image with this stamp (answers to images not sent here are ignored)."""
         with self._cond:
-            if self._pending.get(stamp_ns, 0) <= 0:
+            if stamp_ns not in self._pending:  # at most ``limit`` long
                 return
-            self._pending[stamp_ns] -= 1
-            if self._pending[stamp_ns] == 0:
-                del self._pending[stamp_ns]
-            self._order.remove(stamp_ns)
+            self._pending.remove(stamp_ns)
             self.answers += 1
             self._cond.notify_all()
 
@@ -101,18 +95,14 @@ class AheadLimit:
         deadline = t0 + self.timeout_s
         while True:
             with self._cond:
-                if sum(self._pending.values()) < limit:
+                if len(self._pending) < limit:
                     self.max_wait_s = max(self.max_wait_s, self.clock() - t0)
                     return True
                 left = deadline - self.clock()
                 if left <= 0:
-                    oldest = self._order.pop(0)
-                    self._pending[oldest] -= 1
-                    if self._pending[oldest] == 0:
-                        del self._pending[oldest]
+                    gave_up = self._pending.pop(0)
                     self.timeouts += 1
                     self.max_wait_s = max(self.max_wait_s, self.clock() - t0)
-                    gave_up = oldest
                     break
                 if spin is None:
                     self._cond.wait(min(left, 0.05))

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import pytest
 
+from gait_bringup.bagio import cdr_stamp_ns
 from gait_bringup.play import AheadLimit, Player
 from gait_common.errors import ConfigError
 
@@ -115,19 +116,19 @@ def test_the_player_holds_only_the_images_and_sends_each_after_room_is_made():
     node = _Node()
     player = Player(node)
     ahead = AheadLimit(1, timeout_s=5.0)
-    out_at_send = []
+    out_at_send, sent, answered = [], [], []
 
     def on_publish(topic, raw):
         if ahead.applies(topic):
             out_at_send.append(ahead.pending)
+            sent.append(cdr_stamp_ns(raw))
 
     player.on_publish = on_publish
-    answered = []
 
     def spin(_t):  # the chain answers the oldest unanswered image when the player waits
-        if ahead._order:
-            answered.append(ahead._order[0])
-            ahead.answered(ahead._order[0])
+        if len(answered) < len(sent):
+            answered.append(sent[len(answered)])
+            ahead.answered(answered[-1])
 
     counts = player.play(DEFAULT_BAG, rate=0.0, topics=['/camera/image_raw', '/camera/mask', '/camera/camera_info'],
                          ahead=ahead, spin=spin)
